@@ -1,0 +1,2 @@
+//! Criterion benchmarks live in this package's `benches/` targets.
+#![deny(unsafe_code, missing_docs)]

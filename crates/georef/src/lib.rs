@@ -1,0 +1,3 @@
+//! Georeferencing: time mapping, trajectories, frames, geodesy, the
+//! pipeline and LAS/LAZ output.
+#![deny(unsafe_code, missing_docs)]

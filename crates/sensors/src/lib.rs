@@ -1,0 +1,29 @@
+//! Containers and device protocols of mobile-mapping logs.
+//!
+//! Every module turns raw bytes (a file, a serial stream, MCAP messages) into
+//! framed, checked messages that borrow from the input, and from those into
+//! the normalised records of [`records`] that the georeferencing stage needs.
+//! Every decoder has its encoder, used by round-trip tests and the simulator.
+//!
+//! This crate knows nothing of Velodyne packet contents or georeferencing: it
+//! hands out payloads and device records, with sensor and host times.
+#![deny(unsafe_code, missing_docs)]
+
+pub mod error;
+pub mod stats;
+pub mod time;
+pub mod records;
+
+pub mod pcap;
+
+pub mod mip;
+pub mod sbp;
+pub mod novatel;
+pub mod nmea;
+pub mod sbet;
+pub mod csv;
+pub mod detect;
+
+pub use error::{Error, Result};
+pub use records::{AttitudeSample, FixPosition, FixQuality, PositionFix, TimeBase, Timestamp};
+pub use stats::{FramingStats, LogSummary};

@@ -1,0 +1,16 @@
+//! `lidar-georef`: georeferenced point clouds from mobile-mapping sensor logs.
+//!
+//! This crate only re-exports the workspace's libraries so that a user can
+//! depend on one crate:
+//!
+//! - [`vlp16`]: zero-copy Velodyne packet views, models, calibration, timing
+//!   and sensor-frame points.
+//! - [`sensors`]: containers (pcap, pcapng, MCAP) and device protocols (MIP,
+//!   SBP, NovAtel, NMEA, SBET, CSV).
+//! - [`georef`]: time synchronisation, trajectories, frames, geodesy and the
+//!   georeferencing pipeline.
+#![deny(unsafe_code, missing_docs)]
+
+pub use georef;
+pub use sensors;
+pub use vlp16;
