@@ -1,0 +1,9 @@
+//! Placeholder: the owner replaces this with a real criterion benchmark.
+use criterion::{Criterion, criterion_group, criterion_main};
+
+fn placeholder(c: &mut Criterion) {
+    c.bench_function("placeholder", |b| b.iter(|| std::hint::black_box(1 + 1)));
+}
+
+criterion_group!(benches, placeholder);
+criterion_main!(benches);
