@@ -1,1 +1,54 @@
-fn main() {}
+//! `lidar-georef`: georeferenced LAS/LAZ point clouds from Velodyne LiDAR,
+//! IMU and RTK GNSS logs. This binary only parses arguments, reports
+//! progress and prints summaries; the work is done by the libraries.
+
+mod decode;
+mod info;
+mod input;
+mod progress;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Georeferenced point clouds from mobile-mapping sensor logs.
+#[derive(Debug, Parser)]
+#[command(name = "lidar-georef", version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Velodyne packets (pcap, pcapng) to a LAS/LAZ cloud in the LiDAR frame.
+    Decode(decode::DecodeArgs),
+    /// What is in captures and logs: model, rates, time span, gaps, counts.
+    Info(info::InfoArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            // Help and version go to stdout with success; usage errors exit 2.
+            let _ = e.print();
+            return if e.use_stderr() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            };
+        }
+    };
+    let result = match cli.command {
+        Command::Decode(args) => decode::run(args),
+        Command::Info(args) => info::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

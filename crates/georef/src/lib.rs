@@ -2,6 +2,12 @@
 //! file, the pipeline and LAS/LAZ output.
 #![deny(unsafe_code, missing_docs)]
 
+pub mod capture_scan;
+pub mod error;
 pub mod geodesy;
 pub mod las_output;
 pub mod rig;
+pub mod sensor_cloud;
+pub mod velodyne_input;
+
+pub use error::{Error, Result};

@@ -10,19 +10,21 @@
 #![deny(unsafe_code, missing_docs)]
 
 pub mod error;
+pub mod records;
 pub mod stats;
 pub mod time;
-pub mod records;
 
+pub mod mcap;
 pub mod pcap;
+pub mod ros2;
 
-pub mod mip;
-pub mod sbp;
-pub mod novatel;
-pub mod nmea;
-pub mod sbet;
 pub mod csv;
 pub mod detect;
+pub mod mip;
+pub mod nmea;
+pub mod novatel;
+pub mod sbet;
+pub mod sbp;
 
 pub use error::{Error, Result};
 pub use records::{AttitudeSample, FixPosition, FixQuality, PositionFix, TimeBase, Timestamp};

@@ -32,7 +32,10 @@ pub struct Timestamp {
 impl Timestamp {
     /// A GPS time in seconds since the GPS epoch.
     pub fn gps(seconds: f64) -> Self {
-        Timestamp { seconds, base: TimeBase::Gps }
+        Timestamp {
+            seconds,
+            base: TimeBase::Gps,
+        }
     }
 }
 

@@ -45,7 +45,9 @@ impl MessageStats {
     /// Mean message rate in Hz over the time range, when it has one.
     pub fn rate_hz(&self) -> Option<f64> {
         match (self.first_s, self.last_s) {
-            (Some(a), Some(b)) if b > a && self.count > 1 => Some((self.count - 1) as f64 / (b - a)),
+            (Some(a), Some(b)) if b > a && self.count > 1 => {
+                Some((self.count - 1) as f64 / (b - a))
+            }
             _ => None,
         }
     }
@@ -129,7 +131,11 @@ impl LogSummary {
         if times_s.len() < 3 {
             return Vec::new();
         }
-        let mut dts: Vec<f64> = times_s.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
+        let mut dts: Vec<f64> = times_s
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .filter(|d| *d > 0.0)
+            .collect();
         if dts.is_empty() {
             return Vec::new();
         }
@@ -138,7 +144,10 @@ impl LogSummary {
         times_s
             .windows(2)
             .filter(|w| w[1] - w[0] > limit)
-            .map(|w| TimeGap { from_s: w[0], to_s: w[1] })
+            .map(|w| TimeGap {
+                from_s: w[0],
+                to_s: w[1],
+            })
             .collect()
     }
 }

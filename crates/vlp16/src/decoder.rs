@@ -22,7 +22,7 @@ pub const MAX_FIT_PACKETS: usize = 9;
 const MAX_FIT_POINTS: usize = BLOCKS_PER_PACKET * (MAX_FIT_PACKETS + 1) + 1;
 
 fn valid_azimuths(packet: &DataPacket) -> bool {
-    packet.blocks.iter().all(|b| b.azimuth_cdeg() < 36_000)
+    packet.blocks.iter().all(|b| b.azimuth_cdeg() <= 36_000)
 }
 
 /// Which returns of a dual-return packet to keep.
@@ -274,11 +274,12 @@ impl Decoder {
         };
         let stride = if dual { 2 } else { 1 };
         for (b, block) in packet.blocks.iter().enumerate() {
-            if block.azimuth_cdeg() >= 36_000 {
-                return Err(Error::ModelMismatch(format!(
-                    "block {b} azimuth {} ≥ 36000",
-                    block.azimuth_cdeg()
-                )));
+            // 36000 is 0 (some firmware reports it); anything above is corrupt.
+            if block.azimuth_cdeg() > 36_000 {
+                return Err(Error::Azimuth {
+                    block: b,
+                    found: block.azimuth_cdeg(),
+                });
             }
         }
 

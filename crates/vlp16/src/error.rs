@@ -25,6 +25,14 @@ pub enum Error {
         /// The two flag bytes as read (big-endian).
         found: u16,
     },
+    /// A firing block's azimuth is beyond a full turn (above 36000 centidegrees).
+    #[error("data packet: block {block} has azimuth {found}, beyond 36000 centidegrees")]
+    Azimuth {
+        /// Index of the block (0–11).
+        block: usize,
+        /// The azimuth read, centidegrees.
+        found: u16,
+    },
     /// A model name or product byte this crate does not know.
     #[error("unknown Velodyne model {0}")]
     UnknownModel(String),

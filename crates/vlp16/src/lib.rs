@@ -21,7 +21,9 @@
 #![deny(unsafe_code, missing_docs)]
 
 pub mod calibration;
+pub mod clock;
 pub mod decoder;
+pub mod detect;
 pub mod encode;
 pub mod error;
 pub mod model;

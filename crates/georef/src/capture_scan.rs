@@ -1,0 +1,286 @@
+//! One fast pass over a Velodyne capture: what `info` reports, and what
+//! decoding needs to know before it starts (model, hour, return mode).
+
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+
+use sensors::nmea::{self, Nmea};
+use vlp16::clock::{HourTracker, hour_start_unix};
+use vlp16::detect::{ModelEvidence, detect_model};
+use vlp16::packet::{DataPacket, PositionPacket, PpsStatus};
+
+use crate::error::Result;
+use crate::velodyne_input::{Container, InputCounts, InputOptions, PayloadKind, open};
+
+/// Data packets used to decide the model.
+const DETECTION_PACKETS: usize = 1000;
+
+/// A gap between consecutive data packets.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PacketGap {
+    /// Index (among data packets) of the packet after the gap.
+    pub packet: u64,
+    /// Sensor time between the two packets, seconds.
+    pub duration_s: f64,
+    /// Packets the gap would have held at the nominal rate.
+    pub missing_packets: u64,
+}
+
+/// The UTC hour the capture's counters refer to, from $GPRMC.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HourFix {
+    /// UNIX seconds of the start of the hour of the first data packet.
+    pub first_packet_hour_unix: f64,
+    /// Data-packet-counter wraps before the first valid $GPRMC.
+    pub wraps_before_fix: u32,
+    /// UNIX seconds of the first valid $GPRMC.
+    pub fix_unix: f64,
+}
+
+/// What a pass over a capture found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CaptureScan {
+    /// The container.
+    pub container: Container,
+    /// Payload and frame counts.
+    pub counts: InputCounts,
+    /// Model evidence from the first data packets (None without data packets).
+    pub model: Option<ModelEvidence>,
+    /// Data packets by return mode name.
+    pub return_modes: BTreeMap<&'static str, u64>,
+    /// Data packets with a broken block flag.
+    pub bad_data_packets: u64,
+    /// Sensor time span of the data packets, seconds (relative to the first
+    /// packet's hour, counting wraps).
+    pub sensor_span_s: Option<(f64, f64)>,
+    /// Host receive time span, ns since the UNIX epoch.
+    pub host_span_ns: Option<(i64, i64)>,
+    /// Gaps longer than 1.5 nominal packet periods.
+    pub gaps: Vec<PacketGap>,
+    /// Position packets by PPS status.
+    pub pps: BTreeMap<&'static str, u64>,
+    /// NMEA sentences in position packets: valid ones, and those with a bad checksum or format.
+    pub nmea_valid: u64,
+    /// NMEA sentences that failed their checksum or could not be parsed.
+    pub nmea_invalid: u64,
+    /// The hour from $GPRMC, when there was a valid one.
+    pub hour: Option<HourFix>,
+    /// Channel records with a return (distance ≠ 0).
+    pub returns: u64,
+    /// Top-of-hour wraps of the data packet counters.
+    pub counter_wraps: u32,
+    /// The container's error at the end (e.g. a cut last record), if any.
+    pub container_error: Option<String>,
+}
+
+impl CaptureScan {
+    /// Returns per revolution: returns / (revolutions in the sensor span).
+    pub fn returns_per_revolution(&self) -> Option<f64> {
+        let rpm = self.model.as_ref()?.rpm?;
+        let (a, b) = self.sensor_span_s?;
+        let revolutions = (b - a) * rpm / 60.0;
+        (revolutions > 0.5).then(|| self.returns as f64 / revolutions)
+    }
+
+    /// Lost data packets estimated from the gaps.
+    pub fn missing_packets(&self) -> u64 {
+        self.gaps.iter().map(|g| g.missing_packets).sum()
+    }
+}
+
+fn pps_name(p: PpsStatus) -> &'static str {
+    match p {
+        PpsStatus::Absent => "absent",
+        PpsStatus::Synchronizing => "synchronizing",
+        PpsStatus::Locked => "locked",
+        PpsStatus::Error => "error",
+        PpsStatus::Unknown(_) => "unknown",
+    }
+}
+
+/// What the NMEA sentence of a position packet says about absolute time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NmeaTime {
+    /// A valid $GPRMC with date and time: its UTC instant, UNIX seconds.
+    Fix(f64),
+    /// Checksum-valid sentences, but no valid dated $GPRMC among them.
+    NoFix,
+    /// A bad checksum or an unparsable field.
+    Invalid,
+}
+
+/// Reads the NMEA sentence of a position packet.
+pub fn nmea_time(sentence: &[u8]) -> NmeaTime {
+    let mut framer = nmea::Framer::new(sentence);
+    let mut result = NmeaTime::Invalid;
+    for s in &mut framer {
+        match nmea::decode(&s) {
+            Ok(Some(Nmea::Rmc(r))) if r.valid => match (r.date, r.time_of_day_s) {
+                (Some(date), Some(tod)) => {
+                    let days = sensors::time::days_from_civil(date.year, date.month, date.day);
+                    result = NmeaTime::Fix((days * 86_400) as f64 + tod);
+                }
+                _ => result = NmeaTime::NoFix,
+            },
+            Ok(_) => {
+                if result == NmeaTime::Invalid {
+                    result = NmeaTime::NoFix;
+                }
+            }
+            Err(_) => return NmeaTime::Invalid,
+        }
+    }
+    result
+}
+
+/// Scans a capture's bytes.
+pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> {
+    let mut payloads = open(bytes, options)?;
+    let container = payloads.container();
+    let mut detection: Vec<Cow<'_, [u8]>> = Vec::new();
+    let mut scan = CaptureScan {
+        container,
+        counts: InputCounts::default(),
+        model: None,
+        return_modes: BTreeMap::new(),
+        bad_data_packets: 0,
+        sensor_span_s: None,
+        host_span_ns: None,
+        gaps: Vec::new(),
+        pps: BTreeMap::new(),
+        nmea_valid: 0,
+        nmea_invalid: 0,
+        hour: None,
+        returns: 0,
+        counter_wraps: 0,
+        container_error: None,
+    };
+    let mut tracker = HourTracker::new(0.0);
+    let mut previous_us: Option<(f64, u64)> = None;
+    let mut data_index = 0u64;
+    let mut nominal_period_us: Option<f64> = None;
+    for payload in &mut payloads {
+        let payload = match payload {
+            Ok(p) => p,
+            Err(e) => {
+                scan.container_error = Some(e.to_string());
+                break;
+            }
+        };
+        if let Some(t) = payload.host_time_ns {
+            let span = scan.host_span_ns.get_or_insert((t, t));
+            span.0 = span.0.min(t);
+            span.1 = span.1.max(t);
+        }
+        match payload.kind {
+            PayloadKind::Data => {
+                let Ok(packet) = DataPacket::from_bytes(&payload.bytes) else {
+                    scan.bad_data_packets += 1;
+                    continue;
+                };
+                *scan
+                    .return_modes
+                    .entry(vlp16::ReturnMode::from_byte(packet.return_mode).name())
+                    .or_default() += 1;
+                scan.returns += packet
+                    .blocks
+                    .iter()
+                    .flat_map(|b| b.channels.iter())
+                    .filter(|c| c.distance.get() != 0)
+                    .count() as u64;
+                let us = packet.timestamp_us();
+                let t = tracker.hour_of(us) + f64::from(us) * 1e-6;
+                let span = scan.sensor_span_s.get_or_insert((t, t));
+                span.0 = span.0.min(t);
+                span.1 = span.1.max(t);
+                if detection.len() < DETECTION_PACKETS {
+                    detection.push(payload.bytes.clone());
+                    if detection.len() == DETECTION_PACKETS {
+                        let views: Vec<&DataPacket> = detection
+                            .iter()
+                            .filter_map(|b| DataPacket::from_bytes(b).ok())
+                            .collect();
+                        scan.model = detect_model(&views);
+                        nominal_period_us = scan.model.as_ref().and_then(|m| m.packet_period_us);
+                    }
+                }
+                if let (Some((prev_t, _)), Some(period)) = (previous_us, nominal_period_us) {
+                    let dt_us = (t - prev_t) * 1e6;
+                    if dt_us > 1.5 * period {
+                        scan.gaps.push(PacketGap {
+                            packet: data_index,
+                            duration_s: dt_us * 1e-6,
+                            missing_packets: ((dt_us / period).round() as u64).saturating_sub(1),
+                        });
+                    }
+                }
+                previous_us = Some((t, data_index));
+                data_index += 1;
+            }
+            PayloadKind::Position => {
+                let Ok(packet) = PositionPacket::from_bytes(&payload.bytes) else {
+                    continue;
+                };
+                *scan.pps.entry(pps_name(packet.pps())).or_default() += 1;
+                let sentence = packet.nmea_sentence();
+                if sentence.is_empty() {
+                    continue;
+                }
+                match nmea_time(sentence) {
+                    NmeaTime::NoFix => scan.nmea_valid += 1,
+                    NmeaTime::Fix(fix) => {
+                        scan.nmea_valid += 1;
+                        if scan.hour.is_none() {
+                            let wraps = tracker.wraps();
+                            let hour = hour_start_unix(fix, packet.timestamp_us());
+                            scan.hour = Some(HourFix {
+                                first_packet_hour_unix: hour - 3600.0 * f64::from(wraps),
+                                wraps_before_fix: wraps,
+                                fix_unix: fix,
+                            });
+                        }
+                    }
+                    NmeaTime::Invalid => scan.nmea_invalid += 1,
+                }
+            }
+        }
+    }
+    if scan.model.is_none() && !detection.is_empty() {
+        let views: Vec<&DataPacket> = detection
+            .iter()
+            .filter_map(|b| DataPacket::from_bytes(b).ok())
+            .collect();
+        scan.model = detect_model(&views);
+        // Fewer packets than the detection window: they are all in hand, so
+        // judge the gaps from them now that the period is known.
+        if let Some(period) = scan.model.as_ref().and_then(|m| m.packet_period_us) {
+            scan.gaps = gaps_in(&views, period);
+        }
+    }
+    scan.counter_wraps = tracker.wraps();
+    scan.counts = payloads.counts();
+    Ok(scan)
+}
+
+fn gaps_in(packets: &[&DataPacket], period_us: f64) -> Vec<PacketGap> {
+    let mut tracker = HourTracker::new(0.0);
+    let times: Vec<f64> = packets
+        .iter()
+        .map(|p| {
+            let us = p.timestamp_us();
+            tracker.hour_of(us) + f64::from(us) * 1e-6
+        })
+        .collect();
+    times
+        .windows(2)
+        .enumerate()
+        .filter_map(|(i, w)| {
+            let dt_us = (w[1] - w[0]) * 1e6;
+            (dt_us > 1.5 * period_us).then(|| PacketGap {
+                packet: i as u64 + 1,
+                duration_s: dt_us * 1e-6,
+                missing_packets: ((dt_us / period_us).round() as u64).saturating_sub(1),
+            })
+        })
+        .collect()
+}
