@@ -1,1 +1,7 @@
-//! End-to-end tests of the lidar-georef binary.
+//! End-to-end tests of the lidar-georef binary: one test binary, one module
+//! per area. Shared captures are read from ../shared/data beside the
+//! checkout; files in tests/fixtures are made by the project itself.
+
+mod decode;
+mod fixtures;
+mod support;
