@@ -250,3 +250,19 @@ fn shipped_room_points_lie_on_the_room_to_the_format_quantisation() {
     assert!(rms < 1.0e-3, "RMS {rms}");
     assert!(max < 2.5e-3, "max {max}");
 }
+
+#[test]
+fn ros2_bag_gives_the_same_points_as_the_pcap() {
+    let dir = temp_dir();
+    let (a, b) = (dir.path().join("pcap.las"), dir.path().join("bag.las"));
+    let sa = decode_json(&shared("velodyne/vlp16_dual.pcap"), &a, &[]);
+    let sb = decode_json(&shared("velodyne/vlp16_dual_ros2.mcap"), &b, &[]);
+    assert_eq!(sb["container"], "mcap");
+    assert_eq!(sa["points_out"], sb["points_out"]);
+    let (ca, cb) = (read_cloud(&a).1, read_cloud(&b).1);
+    assert!(
+        ca.iter()
+            .zip(&cb)
+            .all(|(p, q)| (p.x, p.y, p.z, p.gps_time) == (q.x, q.y, q.z, q.gps_time))
+    );
+}

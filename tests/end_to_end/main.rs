@@ -2,6 +2,11 @@
 //! per area. Shared captures are read from ../shared/data beside the
 //! checkout; files in tests/fixtures are made by the project itself.
 
+mod convert;
 mod decode;
 mod fixtures;
+mod peers;
+mod reference_pcd;
 mod support;
+
+mod info;

@@ -2,6 +2,7 @@
 //! IMU and RTK GNSS logs. This binary only parses arguments, reports
 //! progress and prints summaries; the work is done by the libraries.
 
+mod convert;
 mod decode;
 mod info;
 mod input;
@@ -25,6 +26,8 @@ enum Command {
     Decode(decode::DecodeArgs),
     /// What is in captures and logs: model, rates, time span, gaps, counts.
     Info(info::InfoArgs),
+    /// The whole georeferencing pipeline: LiDAR + IMU + GNSS → a cloud in a world frame.
+    Convert(convert::ConvertArgs),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +46,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Decode(args) => decode::run(args),
         Command::Info(args) => info::run(args),
+        Command::Convert(args) => convert::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,7 +1,6 @@
 //! One fast pass over a Velodyne capture: what `info` reports, and what
 //! decoding needs to know before it starts (model, hour, return mode).
 
-use std::borrow::Cow;
 use std::collections::BTreeMap;
 
 use sensors::nmea::{self, Nmea};
@@ -10,7 +9,7 @@ use vlp16::detect::{ModelEvidence, detect_model};
 use vlp16::packet::{DataPacket, PositionPacket, PpsStatus};
 
 use crate::error::Result;
-use crate::velodyne_input::{Container, InputCounts, InputOptions, PayloadKind, open};
+use crate::velodyne_input::{Container, InputCounts, InputOptions, PayloadKind, for_each_payload};
 
 /// Data packets used to decide the model.
 const DETECTION_PACKETS: usize = 1000;
@@ -135,11 +134,9 @@ pub fn nmea_time(sentence: &[u8]) -> NmeaTime {
 
 /// Scans a capture's bytes.
 pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> {
-    let mut payloads = open(bytes, options)?;
-    let container = payloads.container();
-    let mut detection: Vec<Cow<'_, [u8]>> = Vec::new();
+    let mut detection: Vec<Vec<u8>> = Vec::new();
     let mut scan = CaptureScan {
-        container,
+        container: Container::Pcap,
         counts: InputCounts::default(),
         model: None,
         return_modes: BTreeMap::new(),
@@ -156,17 +153,10 @@ pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> 
         container_error: None,
     };
     let mut tracker = HourTracker::new(0.0);
-    let mut previous_us: Option<(f64, u64)> = None;
+    let mut previous_t: Option<f64> = None;
     let mut data_index = 0u64;
     let mut nominal_period_us: Option<f64> = None;
-    for payload in &mut payloads {
-        let payload = match payload {
-            Ok(p) => p,
-            Err(e) => {
-                scan.container_error = Some(e.to_string());
-                break;
-            }
-        };
+    let walk = for_each_payload(bytes, options, |payload| {
         if let Some(t) = payload.host_time_ns {
             let span = scan.host_span_ns.get_or_insert((t, t));
             span.0 = span.0.min(t);
@@ -174,9 +164,9 @@ pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> 
         }
         match payload.kind {
             PayloadKind::Data => {
-                let Ok(packet) = DataPacket::from_bytes(&payload.bytes) else {
+                let Ok(packet) = DataPacket::from_bytes(payload.bytes) else {
                     scan.bad_data_packets += 1;
-                    continue;
+                    return Ok(());
                 };
                 *scan
                     .return_modes
@@ -194,7 +184,7 @@ pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> 
                 span.0 = span.0.min(t);
                 span.1 = span.1.max(t);
                 if detection.len() < DETECTION_PACKETS {
-                    detection.push(payload.bytes.clone());
+                    detection.push(payload.bytes.to_vec());
                     if detection.len() == DETECTION_PACKETS {
                         let views: Vec<&DataPacket> = detection
                             .iter()
@@ -204,7 +194,7 @@ pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> 
                         nominal_period_us = scan.model.as_ref().and_then(|m| m.packet_period_us);
                     }
                 }
-                if let (Some((prev_t, _)), Some(period)) = (previous_us, nominal_period_us) {
+                if let (Some(prev_t), Some(period)) = (previous_t, nominal_period_us) {
                     let dt_us = (t - prev_t) * 1e6;
                     if dt_us > 1.5 * period {
                         scan.gaps.push(PacketGap {
@@ -214,17 +204,17 @@ pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> 
                         });
                     }
                 }
-                previous_us = Some((t, data_index));
+                previous_t = Some(t);
                 data_index += 1;
             }
             PayloadKind::Position => {
-                let Ok(packet) = PositionPacket::from_bytes(&payload.bytes) else {
-                    continue;
+                let Ok(packet) = PositionPacket::from_bytes(payload.bytes) else {
+                    return Ok(());
                 };
                 *scan.pps.entry(pps_name(packet.pps())).or_default() += 1;
                 let sentence = packet.nmea_sentence();
                 if sentence.is_empty() {
-                    continue;
+                    return Ok(());
                 }
                 match nmea_time(sentence) {
                     NmeaTime::NoFix => scan.nmea_valid += 1,
@@ -244,7 +234,8 @@ pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> 
                 }
             }
         }
-    }
+        Ok(())
+    })?;
     if scan.model.is_none() && !detection.is_empty() {
         let views: Vec<&DataPacket> = detection
             .iter()
@@ -258,7 +249,9 @@ pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> 
         }
     }
     scan.counter_wraps = tracker.wraps();
-    scan.counts = payloads.counts();
+    scan.container = walk.container;
+    scan.counts = walk.counts;
+    scan.container_error = walk.container_error;
     Ok(scan)
 }
 

@@ -3,11 +3,16 @@
 #![deny(unsafe_code, missing_docs)]
 
 pub mod capture_scan;
+pub mod clock_sync;
+pub mod convert;
 pub mod error;
 pub mod geodesy;
 pub mod las_output;
+pub mod navigation;
+pub mod pipeline;
 pub mod rig;
 pub mod sensor_cloud;
+pub mod trajectory;
 pub mod velodyne_input;
 
 pub use error::{Error, Result};

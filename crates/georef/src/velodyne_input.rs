@@ -1,13 +1,18 @@
 //! Velodyne payloads out of a capture file, whatever its container.
 //!
 //! pcap and pcapng captures are demultiplexed by UDP destination port (data
-//! 2368, position 8308 by default); MCAP sessions by topic (DESIGN §6) or as
-//! ROS 2 `velodyne_msgs/msg/VelodyneScan` bags. Every payload carries its
-//! host receive time, when the container has one, and where it came from.
+//! 2368, position 8308 by default); MCAP sessions by topic (DESIGN §6), and
+//! ROS 2 bags by their `velodyne_msgs/msg/VelodyneScan` messages. Every
+//! payload carries its host receive time, when the container has one, and
+//! where it came from.
+//!
+//! Payloads are handed to a visitor: messages of compressed MCAP chunks live
+//! in a reused decompression buffer, so they can only be borrowed for the
+//! duration of the call.
 
-use std::borrow::Cow;
-
-use sensors::pcap::{Capture, PortFilter, UdpDatagrams, UdpStats};
+use sensors::mcap::{SessionReader, SessionStream};
+use sensors::pcap::{Capture, CaptureFormat, PortFilter};
+use sensors::ros2::VelodyneScan;
 use vlp16::packet::{DATA_PACKET_SIZE, POSITION_PACKET_SIZE};
 
 use crate::error::{Error, Result};
@@ -22,12 +27,12 @@ pub enum PayloadKind {
 }
 
 /// One Velodyne UDP payload with where and when it was received.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct VelodynePayload<'a> {
     /// Data or position.
     pub kind: PayloadKind,
-    /// The payload (borrowed from the input unless it had to be reassembled).
-    pub bytes: Cow<'a, [u8]>,
+    /// The payload bytes (valid for the visitor call).
+    pub bytes: &'a [u8],
     /// Host receive time, ns since the UNIX epoch, when the container has one.
     pub host_time_ns: Option<i64>,
     /// Index of the record (pcap record, MCAP message) in the input.
@@ -61,13 +66,13 @@ pub struct InputCounts {
     pub data_payloads: u64,
     /// Position payloads handed out.
     pub position_payloads: u64,
-    /// Payloads on the Velodyne ports with the wrong size (skipped).
+    /// Payloads on the Velodyne ports or topics with the wrong size (skipped).
     pub wrong_size: u64,
-    /// UDP datagrams to other ports (skipped).
+    /// UDP datagrams to other ports, or MCAP messages of other streams (skipped).
     pub other_ports: u64,
-    /// Frames or records skipped as corrupt below UDP.
+    /// Frames, records or messages skipped as corrupt below the payload.
     pub bad_frames: u64,
-    /// Frames read from the container.
+    /// Frames or messages read from the container.
     pub frames: u64,
 }
 
@@ -78,6 +83,8 @@ pub enum Container {
     Pcap,
     /// pcapng.
     Pcapng,
+    /// MCAP session or ROS 2 bag.
+    Mcap,
 }
 
 impl Container {
@@ -86,111 +93,219 @@ impl Container {
         match self {
             Container::Pcap => "pcap",
             Container::Pcapng => "pcapng",
+            Container::Mcap => "mcap",
+        }
+    }
+
+    /// Recognises a container by its first bytes.
+    pub fn detect(bytes: &[u8]) -> Option<Container> {
+        if bytes.starts_with(&sensors::mcap::MAGIC) {
+            return Some(Container::Mcap);
+        }
+        match bytes.get(..4)? {
+            [0x0A, 0x0D, 0x0D, 0x0A] => Some(Container::Pcapng),
+            [0xD4, 0xC3, 0xB2, 0xA1]
+            | [0xA1, 0xB2, 0xC3, 0xD4]
+            | [0x4D, 0x3C, 0xB2, 0xA1]
+            | [0xA1, 0xB2, 0x3C, 0x4D] => Some(Container::Pcap),
+            _ => None,
         }
     }
 }
 
-/// Iterator over the Velodyne payloads of an input.
+/// How a walk over an input ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputWalk {
+    /// The container.
+    pub container: Container,
+    /// What was handed out and skipped.
+    pub counts: InputCounts,
+    /// The container's own damage (cut last record, unreadable MCAP tail),
+    /// after which the walk stopped; everything before it was handed out.
+    pub container_error: Option<String>,
+}
+
+/// Hands every Velodyne payload of `bytes` to `visit`, in stream order.
 ///
-/// Ends with one `Err` if the container is cut or broken (after every payload
-/// before the damage); [`VelodynePayloads::counts`] tells what was skipped.
-pub struct VelodynePayloads<'a> {
-    container: Container,
-    datagrams: UdpDatagrams<'a>,
-    options: InputOptions,
-    counts: InputCounts,
-}
-
-impl std::fmt::Debug for VelodynePayloads<'_> {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("VelodynePayloads")
-            .field("container", &self.container)
-            .field("counts", &self.counts)
-            .finish()
-    }
-}
-
-/// Opens the bytes of a capture, recognising the container by content.
+/// A visitor error stops the walk and is returned; container damage stops it
+/// too but is reported in [`InputWalk::container_error`].
 ///
 /// ```
-/// use georef::velodyne_input::{open, InputOptions, PayloadKind};
+/// use georef::velodyne_input::{for_each_payload, InputOptions, PayloadKind};
 /// use sensors::pcap::{LinkType, PcapWriter, TimestampResolution, udp_ipv4_ethernet_frame};
 /// let mut w = PcapWriter::new(Vec::new(), TimestampResolution::Microsecond, LinkType::ETHERNET).unwrap();
 /// let src = "192.168.1.201:2368".parse().unwrap();
 /// let dst = "255.255.255.255:8308".parse().unwrap();
 /// w.write_frame(1_000, &udp_ipv4_ethernet_frame(src, dst, None, &[0u8; 512]).unwrap()).unwrap();
 /// let bytes = w.into_inner();
-/// let mut payloads = open(&bytes, InputOptions::default()).unwrap();
-/// let p = payloads.next().unwrap().unwrap();
-/// assert_eq!(p.kind, PayloadKind::Position);
-/// assert_eq!(p.host_time_ns, Some(1_000));
+/// let mut kinds = Vec::new();
+/// let walk = for_each_payload(&bytes, InputOptions::default(), |p| {
+///     kinds.push((p.kind, p.host_time_ns));
+///     Ok(())
+/// })
+/// .unwrap();
+/// assert_eq!(kinds, vec![(PayloadKind::Position, Some(1_000))]);
+/// assert_eq!(walk.counts.position_payloads, 1);
 /// ```
-pub fn open(bytes: &[u8], options: InputOptions) -> Result<VelodynePayloads<'_>> {
+pub fn for_each_payload(
+    bytes: &[u8],
+    options: InputOptions,
+    mut visit: impl FnMut(VelodynePayload<'_>) -> Result<()>,
+) -> Result<InputWalk> {
+    match Container::detect(bytes) {
+        Some(Container::Mcap) => walk_mcap(bytes, &mut visit),
+        Some(_) => walk_capture(bytes, options, &mut visit),
+        None => Err(Error::Sensors(sensors::Error::UnknownFormat {
+            reason: format!(
+                "not a pcap, pcapng or MCAP file (first bytes {:02x?})",
+                &bytes[..bytes.len().min(8)]
+            ),
+        })),
+    }
+}
+
+fn classify(kind_hint: Option<PayloadKind>, len: usize) -> Option<PayloadKind> {
+    match (kind_hint, len) {
+        (Some(PayloadKind::Data), DATA_PACKET_SIZE) => Some(PayloadKind::Data),
+        (Some(PayloadKind::Position), POSITION_PACKET_SIZE) => Some(PayloadKind::Position),
+        _ => None,
+    }
+}
+
+fn count_kind(counts: &mut InputCounts, kind: PayloadKind) {
+    match kind {
+        PayloadKind::Data => counts.data_payloads += 1,
+        PayloadKind::Position => counts.position_payloads += 1,
+    }
+}
+
+fn walk_capture(
+    bytes: &[u8],
+    options: InputOptions,
+    visit: &mut impl FnMut(VelodynePayload<'_>) -> Result<()>,
+) -> Result<InputWalk> {
     let capture = Capture::new(bytes)?;
     let container = match capture.format() {
-        sensors::pcap::CaptureFormat::Pcap { .. } => Container::Pcap,
+        CaptureFormat::Pcap { .. } => Container::Pcap,
         _ => Container::Pcapng,
     };
-    let datagrams = capture.udp_datagrams(PortFilter::destination([
+    let mut datagrams = capture.udp_datagrams(PortFilter::destination([
         options.data_port,
         options.position_port,
     ]));
-    Ok(VelodynePayloads {
+    let mut counts = InputCounts::default();
+    let mut container_error = None;
+    for datagram in &mut datagrams {
+        let datagram = match datagram {
+            Ok(d) => d,
+            Err(e) => {
+                container_error = Some(e.to_string());
+                break;
+            }
+        };
+        let port = datagram.dst.port();
+        let hint = if port == options.data_port {
+            Some(PayloadKind::Data)
+        } else if port == options.position_port {
+            Some(PayloadKind::Position)
+        } else {
+            None
+        };
+        let Some(kind) = classify(hint, datagram.payload.len()) else {
+            counts.wrong_size += 1;
+            continue;
+        };
+        count_kind(&mut counts, kind);
+        visit(VelodynePayload {
+            kind,
+            bytes: &datagram.payload,
+            host_time_ns: Some(datagram.timestamp_ns),
+            record_index: datagram.record_index,
+            offset: datagram.offset,
+        })?;
+    }
+    let udp = datagrams.stats();
+    counts.other_ports = udp.other_ports + udp.non_udp;
+    counts.bad_frames = udp.bad_headers();
+    counts.frames = udp.frames();
+    Ok(InputWalk {
         container,
-        datagrams,
-        options,
-        counts: InputCounts::default(),
+        counts,
+        container_error,
     })
 }
 
-impl<'a> VelodynePayloads<'a> {
-    /// The container recognised.
-    pub fn container(&self) -> Container {
-        self.container
-    }
-
-    /// Counts so far (complete once the iterator has ended).
-    pub fn counts(&self) -> InputCounts {
-        let udp: UdpStats = self.datagrams.stats();
-        InputCounts {
-            other_ports: udp.other_ports + udp.non_udp,
-            bad_frames: udp.bad_headers(),
-            frames: udp.frames(),
-            ..self.counts
-        }
-    }
-}
-
-impl<'a> Iterator for VelodynePayloads<'a> {
-    type Item = Result<VelodynePayload<'a>>;
-
-    fn next(&mut self) -> Option<Self::Item> {
-        loop {
-            let datagram = match self.datagrams.next()? {
-                Ok(d) => d,
-                Err(e) => return Some(Err(Error::Sensors(e))),
-            };
-            let port = datagram.dst.port();
-            let kind =
-                if port == self.options.data_port && datagram.payload.len() == DATA_PACKET_SIZE {
-                    self.counts.data_payloads += 1;
-                    PayloadKind::Data
-                } else if port == self.options.position_port
-                    && datagram.payload.len() == POSITION_PACKET_SIZE
-                {
-                    self.counts.position_payloads += 1;
-                    PayloadKind::Position
-                } else {
-                    self.counts.wrong_size += 1;
-                    continue;
+fn walk_mcap(
+    bytes: &[u8],
+    visit: &mut impl FnMut(VelodynePayload<'_>) -> Result<()>,
+) -> Result<InputWalk> {
+    let mut reader = SessionReader::new(bytes)?;
+    let mut counts = InputCounts::default();
+    let mut index = 0u64;
+    while let Some(message) = reader.next_message() {
+        counts.frames += 1;
+        let record_index = index;
+        index += 1;
+        let host = i64::try_from(message.log_time_ns).ok();
+        let hint = match message.channel.stream {
+            SessionStream::VelodyneData => Some(PayloadKind::Data),
+            SessionStream::VelodynePosition => Some(PayloadKind::Position),
+            SessionStream::Ros2VelodyneScan => {
+                let scan = match VelodyneScan::decode(message.data) {
+                    Ok(s) => s,
+                    Err(_) => {
+                        counts.bad_frames += 1;
+                        continue;
+                    }
                 };
-            return Some(Ok(VelodynePayload {
-                kind,
-                bytes: datagram.payload,
-                host_time_ns: Some(datagram.timestamp_ns),
-                record_index: datagram.record_index,
-                offset: datagram.offset,
-            }));
-        }
+                for (stamp_ns, packet) in scan.packets() {
+                    counts.data_payloads += 1;
+                    visit(VelodynePayload {
+                        kind: PayloadKind::Data,
+                        bytes: packet,
+                        host_time_ns: Some(stamp_ns),
+                        record_index,
+                        offset: message.file_offset,
+                    })?;
+                }
+                continue;
+            }
+            _ => {
+                counts.other_ports += 1;
+                continue;
+            }
+        };
+        let Some(kind) = classify(hint, message.data.len()) else {
+            counts.wrong_size += 1;
+            continue;
+        };
+        count_kind(&mut counts, kind);
+        visit(VelodynePayload {
+            kind,
+            bytes: message.data,
+            host_time_ns: host,
+            record_index,
+            offset: message.file_offset,
+        })?;
     }
+    let report = reader.report();
+    counts.bad_frames += report.bad_chunks + report.orphan_messages;
+    let container_error = (!report.is_clean()).then(|| {
+        let mut text = format!(
+            "MCAP file damaged: {} bytes unreadable",
+            report.unreadable_bytes
+        );
+        if let Some(at) = report.truncated_at {
+            text.push_str(&format!(", cut at byte {at}"));
+        }
+        if let Some(first) = report.problems.first() {
+            text.push_str(&format!(" ({first})"));
+        }
+        text
+    });
+    Ok(InputWalk {
+        container: Container::Mcap,
+        counts,
+        container_error,
+    })
 }

@@ -1,0 +1,320 @@
+//! `lidar-georef convert`: the whole georeferencing pipeline.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use georef::capture_scan::scan_capture;
+use georef::convert::{ConvertOptions, ConvertSummary, HourSource, convert};
+use georef::navigation::{Navigation, read_log, read_session};
+use georef::rig::{GnssFormat, ImuFormat, Rig};
+use georef::trajectory::{OrientationInterp, PositionInterp};
+use georef::velodyne_input::InputOptions;
+use sensors::detect::Format;
+use serde_json::json;
+use vlp16::Calibration;
+
+use crate::input::InputBytes;
+use crate::progress::bytes_bar;
+
+/// Orientation interpolation.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum InterpArg {
+    /// SLERP of the attitude between samples (right).
+    Slerp,
+    /// The seed's linear blend of rotated points (for comparison only).
+    Linear,
+}
+
+/// Position interpolation.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum PositionArg {
+    /// Straight line between fixes.
+    Linear,
+    /// Cubic Hermite where fixes carry velocity.
+    Hermite,
+}
+
+#[derive(Debug, Args)]
+#[command(group = clap::ArgGroup::new("inputs").required(true).args(["session", "lidar"]))]
+pub struct ConvertArgs {
+    /// The rig file (TOML): mountings, lever arms, formats, clocks, output CRS.
+    #[arg(long)]
+    pub rig: PathBuf,
+    /// A recorded session (MCAP with LiDAR, IMU and GNSS channels, or a ROS 2 bag).
+    #[arg(long, conflicts_with_all = ["lidar", "imu", "gnss"])]
+    pub session: Option<PathBuf>,
+    /// LiDAR capture (pcap, pcapng or MCAP).
+    #[arg(long, requires_all = ["imu", "gnss"])]
+    pub lidar: Option<PathBuf>,
+    /// IMU log (MIP, NovAtel INSPVA, SBET, CSV; recognised by content).
+    #[arg(long)]
+    pub imu: Option<PathBuf>,
+    /// GNSS log (SBP, NovAtel, NMEA, SBET, CSV; may be the IMU's file).
+    #[arg(long)]
+    pub gnss: Option<PathBuf>,
+    /// Output cloud, .las or .laz.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Also write the trajectory as CSV.
+    #[arg(long)]
+    pub trajectory_out: Option<PathBuf>,
+    /// Orientation interpolation.
+    #[arg(long, value_enum, default_value_t = InterpArg::Slerp)]
+    pub interp: InterpArg,
+    /// Position interpolation.
+    #[arg(long, value_enum, default_value_t = PositionArg::Hermite)]
+    pub position_interp: PositionArg,
+    /// GPS week of SBET inputs (SBET counts seconds of the week).
+    #[arg(long)]
+    pub sbet_week: Option<u32>,
+    /// UDP destination port of Velodyne data packets.
+    #[arg(long, default_value_t = 2368)]
+    pub data_port: u16,
+    /// UDP destination port of Velodyne position packets.
+    #[arg(long, default_value_t = 8308)]
+    pub position_port: u16,
+    /// No progress bar.
+    #[arg(short, long)]
+    pub quiet: bool,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn imu_format(f: ImuFormat) -> Option<Format> {
+    match f {
+        ImuFormat::Mip => Some(Format::Mip),
+        ImuFormat::Csv => Some(Format::Csv),
+        ImuFormat::Sbet => Some(Format::Sbet),
+        ImuFormat::Ros2 => Some(Format::Mcap),
+    }
+}
+
+fn gnss_format(f: GnssFormat) -> Option<Format> {
+    match f {
+        GnssFormat::Sbp => Some(Format::Sbp),
+        GnssFormat::Novatel => Some(Format::Novatel),
+        GnssFormat::Nmea => Some(Format::Nmea),
+        GnssFormat::Sbet => Some(Format::Sbet),
+        GnssFormat::Csv => Some(Format::Csv),
+        GnssFormat::Ros2 => Some(Format::Mcap),
+    }
+}
+
+fn read_navigation_file(
+    path: &Path,
+    format: Option<Format>,
+    sbet_week: Option<u32>,
+) -> Result<Navigation> {
+    let input = InputBytes::open(path)?;
+    let bytes = input.bytes();
+    let nav = if format == Some(Format::Mcap)
+        || sensors::detect::container_magic(bytes) == Some(Format::Mcap)
+    {
+        read_session(bytes)
+    } else {
+        read_log(bytes, format, sbet_week)
+    };
+    nav.with_context(|| format!("{}", path.display()))
+}
+
+pub fn run(args: ConvertArgs) -> Result<()> {
+    let started = Instant::now();
+    let rig = Rig::load(&args.rig)?;
+    let calibration = match rig.calibration_path(&args.rig) {
+        Some(path) => {
+            let text = std::fs::read_to_string(&path)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            Some(
+                Calibration::from_file_text(&text)
+                    .with_context(|| format!("{}", path.display()))?,
+            )
+        }
+        None => None,
+    };
+    let (lidar_path, navigation) = match (&args.session, &args.lidar) {
+        (Some(session), _) => (
+            session.clone(),
+            read_navigation_file(session, Some(Format::Mcap), args.sbet_week)?,
+        ),
+        (None, Some(lidar)) => {
+            let (imu, gnss) = (
+                args.imu.as_ref().expect("clap requires --imu"),
+                args.gnss.as_ref().expect("clap"),
+            );
+            let mut nav =
+                read_navigation_file(imu, rig.imu.format.and_then(imu_format), args.sbet_week)?;
+            if gnss != imu {
+                let other = read_navigation_file(
+                    gnss,
+                    rig.gnss.format.and_then(gnss_format),
+                    args.sbet_week,
+                )?;
+                // The IMU file's positions (an INS) give way to the GNSS file's.
+                if !other.positions.is_empty() {
+                    nav.positions.clear();
+                }
+                nav.merge(other);
+            }
+            (lidar.clone(), nav)
+        }
+        (None, None) => bail!("give --session, or --lidar with --imu and --gnss"),
+    };
+    if navigation.attitudes.is_empty() {
+        bail!(
+            "no GPS-timed attitude samples in the IMU input ({} untimed)",
+            navigation.untimed
+        );
+    }
+    if navigation.positions.is_empty() {
+        bail!(
+            "no GPS-timed position fixes in the GNSS input ({} untimed)",
+            navigation.untimed
+        );
+    }
+    let input = InputBytes::open(&lidar_path)?;
+    let bytes = input.bytes();
+    let input_options = InputOptions {
+        data_port: args.data_port,
+        position_port: args.position_port,
+    };
+    let scan =
+        scan_capture(bytes, input_options).with_context(|| format!("{}", lidar_path.display()))?;
+    if let Some(err) = &scan.container_error {
+        eprintln!(
+            "warning: {}: {err}; converting what came before",
+            lidar_path.display()
+        );
+    }
+    let options = ConvertOptions {
+        input: input_options,
+        orientation: match args.interp {
+            InterpArg::Slerp => OrientationInterp::Slerp,
+            InterpArg::Linear => OrientationInterp::LinearBlendOfRotatedPoints,
+        },
+        position: match args.position_interp {
+            PositionArg::Linear => PositionInterp::Linear,
+            PositionArg::Hermite => PositionInterp::CubicHermite,
+        },
+        calibration,
+        model: None,
+    };
+    let bar = bytes_bar(bytes.len() as u64, args.quiet || args.json, "convert");
+    let summary = convert(
+        bytes,
+        &scan,
+        &navigation,
+        &rig,
+        &options,
+        &args.output,
+        args.trajectory_out.as_deref(),
+        &|done| bar.set_position(done),
+    )
+    .with_context(|| {
+        format!(
+            "converting {} into {}",
+            lidar_path.display(),
+            args.output.display()
+        )
+    })?;
+    bar.finish_and_clear();
+    let elapsed = started.elapsed().as_secs_f64();
+    let report = summary_json(&args, &lidar_path, &navigation, &summary, elapsed);
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_summary(&args, &summary, &navigation, elapsed);
+    }
+    Ok(())
+}
+
+fn summary_json(
+    args: &ConvertArgs,
+    lidar: &Path,
+    nav: &Navigation,
+    s: &ConvertSummary,
+    elapsed: f64,
+) -> serde_json::Value {
+    json!({
+        "lidar": lidar,
+        "output": args.output,
+        "model": s.model.name(),
+        "crs": s.crs,
+        "origin_llh": [s.origin.lat_deg, s.origin.lon_deg, s.origin.height_m],
+        "packets": s.counts.packets,
+        "points_in": s.counts.points,
+        "points_out": s.cloud.points,
+        "dropped": {
+            "zero_distance": s.counts.zero_distance,
+            "range": s.counts.out_of_range,
+            "no_pose_outside_trajectory": s.no_pose_outside,
+            "no_pose_gap": s.no_pose_gap,
+            "no_pose_fix": s.no_pose_fix,
+            "bad_packets": s.bad_packets,
+        },
+        "time": {
+            "lidar_hour_from": match s.hour_source { HourSource::Gprmc => "gprmc", HourSource::Trajectory => "trajectory" },
+            "lidar_hour_start_unix_s": s.hour_start_unix,
+            "leap_seconds": s.leap_seconds,
+            "points_gps_s": s.time_span_s.map(|(a, b)| json!([a, b])),
+            "trajectory_gps_s": [s.trajectory_span_s.0, s.trajectory_span_s.1],
+        },
+        "navigation": {
+            "formats": nav.formats,
+            "attitude_samples": s.track.attitude_samples,
+            "attitude_invalid": s.track.attitude_invalid,
+            "fixes_used": s.track.fixes_used,
+            "fixes_below_required_quality": s.track.fixes_below_quality,
+            "untimed_measurements": nav.untimed,
+        },
+        "trajectory_rows": s.trajectory_rows,
+        "bounds": {"min": s.cloud.min, "max": s.cloud.max},
+        "container_error": s.container_error,
+        "elapsed_s": elapsed,
+        "points_per_s": s.cloud.points as f64 / elapsed.max(1e-9),
+    })
+}
+
+fn print_summary(args: &ConvertArgs, s: &ConvertSummary, nav: &Navigation, elapsed: f64) {
+    println!("georeferenced → {} ({})", args.output.display(), s.crs);
+    println!("  model          {}", s.model);
+    println!(
+        "  points         {} in, {} out",
+        s.counts.points, s.cloud.points
+    );
+    println!(
+        "  dropped        {} outside the trajectory, {} across gaps, {} without the required fix, {} out of range, {} zero distance",
+        s.no_pose_outside,
+        s.no_pose_gap,
+        s.no_pose_fix,
+        s.counts.out_of_range,
+        s.counts.zero_distance
+    );
+    println!(
+        "  trajectory     {} attitude samples, {} fixes ({:?}), GPS {:.3} – {:.3} s",
+        s.track.attitude_samples,
+        s.track.fixes_used,
+        nav.formats,
+        s.trajectory_span_s.0,
+        s.trajectory_span_s.1
+    );
+    if let Some((a, b)) = s.time_span_s {
+        println!(
+            "  lidar time     GPS {a:.6} – {b:.6} s (hour from {}, leap seconds {})",
+            match s.hour_source {
+                HourSource::Gprmc => "$GPRMC",
+                HourSource::Trajectory => "the trajectory",
+            },
+            s.leap_seconds
+        );
+    }
+    if let Some(rows) = s.trajectory_rows {
+        println!("  trajectory csv {rows} rows");
+    }
+    println!(
+        "  rate           {:.1} M points/s ({elapsed:.3} s)",
+        s.cloud.points as f64 / elapsed.max(1e-9) / 1e6
+    );
+}

@@ -1,0 +1,451 @@
+//! `convert`: the whole georeferencing pipeline, from Velodyne packets,
+//! attitude samples and position fixes to a cloud in a world frame.
+//!
+//! Per point, in one place ([`GeorefStage`]):
+//!
+//! ```text
+//! p_vehicle = R_mount · p_lidar + lever_arm              (boresight, LiDAR lever arm)
+//! p_enu     = VRP(t) + q(t) · p_vehicle                   (pose at the firing time)
+//! p_out     = ENU | UTM(geodetic(p_enu)) | ECEF(p_enu)    (output CRS)
+//! ```
+//!
+//! where `q(t)` is the SLERP of the vehicle attitude and `VRP(t)` the
+//! interpolated vehicle reference point, the antenna's position minus its
+//! rotated lever arm ([`crate::trajectory`]). Points without a pose (outside
+//! the trajectory, across a gap, without the required fix) are dropped and
+//! counted, never extrapolated.
+
+use std::path::Path;
+
+use nalgebra::{Rotation3, Vector3};
+use vlp16::{Calibration, DecodeCounts, Decoder, DecoderConfig, Model, PointBatch};
+
+use crate::capture_scan::CaptureScan;
+use crate::error::{Error, Result};
+use crate::geodesy::{Geodetic, LocalTangentPlane, UtmZone, ZoneRule};
+use crate::las_output::{AZIMUTH, CloudOptions, CloudPoints, CloudSummary, LasTime, RANGE, RING};
+use crate::navigation::Navigation;
+use crate::pipeline::{self, PointStage, StageDrops};
+use crate::rig::{ClockSource, LidarModel, OutputCrs, Rig};
+use crate::trajectory::{
+    NoPose, OrientationInterp, PoseTrack, PositionInterp, TrackConfig, TrackStats,
+};
+use crate::velodyne_input::InputOptions;
+
+/// Stage drop index: no pose, outside the trajectory.
+pub const DROP_OUTSIDE: usize = 0;
+/// Stage drop index: no pose, across a gap.
+pub const DROP_GAP: usize = 1;
+/// Stage drop index: no pose, no fix of the required quality.
+pub const DROP_FIX: usize = 2;
+
+/// How `convert` runs, beyond the rig file.
+#[derive(Debug, Clone, Default)]
+pub struct ConvertOptions {
+    /// Where the Velodyne streams are in the capture.
+    pub input: InputOptions,
+    /// Orientation interpolation (SLERP; the seed's linear blend for comparison).
+    pub orientation: OrientationInterp,
+    /// Position interpolation.
+    pub position: PositionInterp,
+    /// A calibration instead of the model's built-in one.
+    pub calibration: Option<Calibration>,
+    /// Forces a model (otherwise the rig's, or detected for `auto`).
+    pub model: Option<Model>,
+}
+
+/// Where the LiDAR's hour came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HourSource {
+    /// The $GPRMC in the position packets.
+    Gprmc,
+    /// The trajectory's GPS time (no $GPRMC): the hour that puts the packets inside it.
+    Trajectory,
+}
+
+/// What `convert` did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConvertSummary {
+    /// The model decoded.
+    pub model: Model,
+    /// Decoder counts.
+    pub counts: DecodeCounts,
+    /// Points without a pose: outside the trajectory.
+    pub no_pose_outside: u64,
+    /// Points without a pose: across a gap longer than `max_gap_s`.
+    pub no_pose_gap: u64,
+    /// Points without a pose: no fix of the required quality.
+    pub no_pose_fix: u64,
+    /// Data packets skipped as corrupt.
+    pub bad_packets: u64,
+    /// Where the LiDAR's hour came from.
+    pub hour_source: HourSource,
+    /// UTC start of the first packet's hour, UNIX seconds.
+    pub hour_start_unix: f64,
+    /// GPS − UTC applied to the LiDAR, seconds.
+    pub leap_seconds: i32,
+    /// First and last point time, GPS seconds.
+    pub time_span_s: Option<(f64, f64)>,
+    /// Trajectory span, GPS seconds.
+    pub trajectory_span_s: (f64, f64),
+    /// What went into the trajectory.
+    pub track: TrackStats,
+    /// The ENU origin.
+    pub origin: Geodetic,
+    /// The output CRS: `enu`, `utm 33N` (EPSG:32633), `ecef`.
+    pub crs: String,
+    /// The cloud written.
+    pub cloud: CloudSummary,
+    /// Trajectory rows written, when asked.
+    pub trajectory_rows: Option<usize>,
+    /// Damage at the end of the capture, if any.
+    pub container_error: Option<String>,
+}
+
+/// The output coordinate frame of the points.
+#[derive(Debug, Clone)]
+pub enum OutputFrame {
+    /// Local ENU around the tangent plane's origin.
+    Enu(LocalTangentPlane),
+    /// UTM easting, northing, ellipsoidal height, in one zone.
+    Utm(LocalTangentPlane, UtmZone),
+    /// Earth-centred, Earth-fixed.
+    Ecef(LocalTangentPlane),
+}
+
+impl OutputFrame {
+    /// The frame a rig asks for around an ENU origin.
+    pub fn new(crs: OutputCrs, plane: LocalTangentPlane) -> Result<OutputFrame> {
+        Ok(match crs {
+            OutputCrs::Enu => OutputFrame::Enu(plane),
+            OutputCrs::Utm => {
+                let o = plane.origin();
+                let zone = UtmZone::containing(
+                    o.lat_deg,
+                    o.lon_deg,
+                    ZoneRule::WithNorwaySvalbardExceptions,
+                )?;
+                OutputFrame::Utm(plane, zone)
+            }
+            OutputCrs::Ecef => OutputFrame::Ecef(plane),
+        })
+    }
+
+    /// Output coordinates of an ENU point.
+    #[inline]
+    pub fn from_enu(&self, enu: &Vector3<f64>) -> Result<[f64; 3]> {
+        Ok(match self {
+            OutputFrame::Enu(_) => [enu.x, enu.y, enu.z],
+            OutputFrame::Ecef(plane) => {
+                let e = plane.enu_to_ecef(enu);
+                [e.x, e.y, e.z]
+            }
+            OutputFrame::Utm(plane, zone) => {
+                let g = plane.enu_to_geodetic(enu);
+                let u = zone.forward(g.lat_deg, g.lon_deg)?;
+                [u.easting_m, u.northing_m, g.height_m]
+            }
+        })
+    }
+
+    /// A short name (`enu`, `utm 33N (EPSG:32633)`, `ecef (EPSG:4978)`).
+    pub fn name(&self) -> String {
+        match self {
+            OutputFrame::Enu(_) => "enu".into(),
+            OutputFrame::Utm(_, zone) => format!("utm {zone} (EPSG:{})", zone.epsg()),
+            OutputFrame::Ecef(_) => "ecef (EPSG:4978)".into(),
+        }
+    }
+
+    /// The OGC WKT (version 1) of the frame, for the LAS CRS record.
+    pub fn wkt(&self) -> String {
+        const GEOGCS: &str = r#"GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563,AUTHORITY["EPSG","7030"]],AUTHORITY["EPSG","6326"]],PRIMEM["Greenwich",0,AUTHORITY["EPSG","8901"]],UNIT["degree",0.0174532925199433,AUTHORITY["EPSG","9122"]],AUTHORITY["EPSG","4326"]]"#;
+        match self {
+            OutputFrame::Enu(plane) => {
+                let o = plane.origin();
+                format!(
+                    r#"LOCAL_CS["lidar-georef ENU tangent plane at {:.9} {:.9} {:.4} (WGS 84)",LOCAL_DATUM["tangent plane",0],UNIT["metre",1,AUTHORITY["EPSG","9001"]],AXIS["Easting",EAST],AXIS["Northing",NORTH],AXIS["Up",UP]]"#,
+                    o.lat_deg, o.lon_deg, o.height_m
+                )
+            }
+            OutputFrame::Utm(_, zone) => format!(
+                r#"PROJCS["WGS 84 / UTM zone {zone}",{GEOGCS},PROJECTION["Transverse_Mercator"],PARAMETER["latitude_of_origin",0],PARAMETER["central_meridian",{}],PARAMETER["scale_factor",0.9996],PARAMETER["false_easting",500000],PARAMETER["false_northing",{}],UNIT["metre",1,AUTHORITY["EPSG","9001"]],AXIS["Easting",EAST],AXIS["Northing",NORTH],AUTHORITY["EPSG","{}"]]"#,
+                zone.central_meridian_deg(),
+                zone.false_northing_m(),
+                zone.epsg()
+            ),
+            OutputFrame::Ecef(_) => r#"GEOCCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563,AUTHORITY["EPSG","7030"]],AUTHORITY["EPSG","6326"]],PRIMEM["Greenwich",0,AUTHORITY["EPSG","8901"]],UNIT["metre",1,AUTHORITY["EPSG","9001"]],AXIS["Geocentric X",OTHER],AXIS["Geocentric Y",OTHER],AXIS["Geocentric Z",NORTH],AUTHORITY["EPSG","4978"]]"#.into(),
+        }
+    }
+
+    /// A LAS offset near the data: the origin's output coordinates rounded to 1 km.
+    pub fn las_offset(&self) -> Result<[f64; 3]> {
+        let o = self.from_enu(&Vector3::zeros())?;
+        Ok(o.map(|v| (v / 1000.0).round() * 1000.0))
+    }
+}
+
+/// The georeferencing chain, applied per point.
+pub struct GeorefStage<'a> {
+    /// The trajectory.
+    pub track: &'a PoseTrack,
+    /// Boresight: LiDAR frame → vehicle frame.
+    pub mount: Rotation3<f64>,
+    /// The LiDAR's optical centre in the vehicle frame, metres.
+    pub lever_arm_m: Vector3<f64>,
+    /// The output frame.
+    pub frame: OutputFrame,
+    /// Orientation interpolation.
+    pub orientation: OrientationInterp,
+    /// Point source id written for every point (file index).
+    pub point_source_id: u16,
+}
+
+impl PointStage for GeorefStage<'_> {
+    fn process(&self, batch: &PointBatch, out: &mut CloudPoints, drops: &mut StageDrops) {
+        pipeline::reserve(out, batch.len());
+        let mut cursor = self.track.cursor();
+        for i in 0..batch.len() {
+            let p_lidar = Vector3::new(
+                f64::from(batch.x[i]),
+                f64::from(batch.y[i]),
+                f64::from(batch.z[i]),
+            );
+            let pose = match cursor.interpolate(batch.time_s[i], self.orientation) {
+                Ok(p) => p,
+                Err(NoPose::OutsideTrack) => {
+                    drops[DROP_OUTSIDE] += 1;
+                    continue;
+                }
+                Err(NoPose::Gap) => {
+                    drops[DROP_GAP] += 1;
+                    continue;
+                }
+                Err(NoPose::NoFix) => {
+                    drops[DROP_FIX] += 1;
+                    continue;
+                }
+            };
+            let p_vehicle = self.mount * p_lidar + self.lever_arm_m;
+            let enu = pose.vehicle_to_world(&p_vehicle);
+            let Ok(xyz) = self.frame.from_enu(&enu) else {
+                drops[DROP_OUTSIDE] += 1;
+                continue;
+            };
+            out.x.push(xyz[0]);
+            out.y.push(xyz[1]);
+            out.z.push(xyz[2]);
+            pipeline::push_attributes(batch, i, self.point_source_id, out);
+        }
+    }
+}
+
+/// The decoder model a rig asks for (None for `auto`).
+pub fn rig_model(model: LidarModel) -> Option<Model> {
+    match model {
+        LidarModel::Vlp16 => Some(Model::Vlp16),
+        LidarModel::PuckLite => Some(Model::PuckLite),
+        LidarModel::PuckHiRes => Some(Model::PuckHiRes),
+        LidarModel::Hdl32e => Some(Model::Hdl32e),
+        LidarModel::Vlp32c => Some(Model::Vlp32c),
+        LidarModel::Auto => None,
+    }
+}
+
+/// The ENU origin: the rig's `origin_llh` (or `base_llh`), else the first
+/// geodetic fix.
+pub fn enu_origin(rig: &Rig, navigation: &Navigation) -> Result<Geodetic> {
+    if let Some(llh) = rig.enu_origin_llh() {
+        return Ok(Geodetic::from_llh(llh));
+    }
+    navigation
+        .positions
+        .iter()
+        .find_map(|p| match p.position {
+            sensors::FixPosition::Geodetic {
+                lat_deg,
+                lon_deg,
+                height_m,
+            } => Some(Geodetic::new(lat_deg, lon_deg, height_m)),
+            _ => None,
+        })
+        .ok_or_else(|| {
+            Error::NoData("no ENU origin: set output.origin_llh or gnss.base_llh in the rig".into())
+        })
+}
+
+/// The UTC hour (UNIX seconds) that puts the capture's sensor time span
+/// (seconds past its first hour, `span`) inside the trajectory (GPS seconds).
+pub fn hour_from_trajectory(span: (f64, f64), track: (f64, f64), leap_seconds: i32) -> f64 {
+    let leap = f64::from(leap_seconds);
+    let track_start_unix = sensors::time::unix_from_gps(track.0, leap_seconds);
+    let base = (track_start_unix / 3600.0).floor() * 3600.0;
+    let overlap = |hour: f64| {
+        let a = hour + span.0 + leap - sensors::time::GPS_EPOCH_UNIX_S as f64;
+        let b = hour + span.1 + leap - sensors::time::GPS_EPOCH_UNIX_S as f64;
+        (b.min(track.1) - a.max(track.0)).max(0.0) - (a - track.0).abs() * 1e-9
+    };
+    [base - 3600.0, base, base + 3600.0]
+        .into_iter()
+        .max_by(|x, y| overlap(*x).total_cmp(&overlap(*y)))
+        .unwrap_or(base)
+}
+
+/// Runs `convert`: georeferences the capture `lidar` with the navigation
+/// streams into `output`, and writes the trajectory CSV when asked.
+#[allow(clippy::too_many_arguments)]
+pub fn convert(
+    lidar: &[u8],
+    scan: &CaptureScan,
+    navigation: &Navigation,
+    rig: &Rig,
+    options: &ConvertOptions,
+    output: &Path,
+    trajectory_out: Option<&Path>,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<ConvertSummary> {
+    if rig.time.lidar == ClockSource::Host
+        || rig.time.imu == ClockSource::Host
+        || rig.time.gnss == ClockSource::Host
+    {
+        return Err(Error::RigValue {
+            key: "time".into(),
+            message:
+                "host-clock synchronisation is not available in convert yet; use \"gps\" clocks"
+                    .into(),
+        });
+    }
+    let origin = enu_origin(rig, navigation)?;
+    let mut config = TrackConfig::from_rig(rig, origin)?;
+    config.position_interp = options.position;
+    let track = PoseTrack::new(&config, &navigation.attitudes, &navigation.positions)?;
+
+    let model = options
+        .model
+        .or_else(|| rig_model(rig.lidar.model))
+        .or(scan.model.as_ref().map(|e| e.model))
+        .ok_or_else(|| Error::NoData("no Velodyne data packets in the LiDAR input".into()))?;
+    let decoder_config = DecoderConfig {
+        min_range_m: rig.lidar.min_range_m,
+        max_range_m: rig.lidar.max_range_m,
+        ..DecoderConfig::default()
+    };
+    let decoder = match &options.calibration {
+        Some(c) => Decoder::with_calibration(model, c.clone(), decoder_config)?,
+        None => Decoder::new(model, decoder_config),
+    };
+
+    let leap = rig.time.leap_seconds;
+    let (hour_source, hour_start_unix) = match scan.hour {
+        Some(h) => (HourSource::Gprmc, h.first_packet_hour_unix),
+        None => {
+            let span = scan
+                .sensor_span_s
+                .ok_or_else(|| Error::NoData("no data packets".into()))?;
+            (
+                HourSource::Trajectory,
+                hour_from_trajectory(span, (track.start_s(), track.end_s()), leap),
+            )
+        }
+    };
+    let first_hour_s =
+        sensors::time::gps_from_unix(hour_start_unix, leap) + rig.time.lidar_offset_s;
+
+    let frame = OutputFrame::new(rig.output.crs, LocalTangentPlane::new(origin))?;
+    let cloud_options = CloudOptions {
+        offset: frame.las_offset()?,
+        time: LasTime::AdjustedStandardGps,
+        wkt: Some(frame.wkt()),
+        extra: vec![RING, AZIMUTH, RANGE],
+        system_identifier: model.name().to_owned(),
+        ..CloudOptions::default()
+    };
+    let stage = GeorefStage {
+        track: &track,
+        mount: rig.lidar.mount_rotation(),
+        lever_arm_m: Vector3::from(rig.lidar.lever_arm_m),
+        frame: frame.clone(),
+        orientation: options.orientation,
+        point_source_id: 0,
+    };
+    let result = pipeline::run(
+        lidar,
+        options.input,
+        &decoder,
+        first_hour_s,
+        &stage,
+        cloud_options,
+        output,
+        progress,
+    )?;
+
+    let trajectory_rows = match trajectory_out {
+        Some(path) => Some(write_trajectory_csv(&track, &frame, path)?),
+        None => None,
+    };
+    Ok(ConvertSummary {
+        model,
+        counts: result.counts,
+        no_pose_outside: result.stage_drops[DROP_OUTSIDE],
+        no_pose_gap: result.stage_drops[DROP_GAP],
+        no_pose_fix: result.stage_drops[DROP_FIX],
+        bad_packets: result.bad_packets,
+        hour_source,
+        hour_start_unix,
+        leap_seconds: leap,
+        time_span_s: result.time_span_s,
+        trajectory_span_s: (track.start_s(), track.end_s()),
+        track: *track.stats(),
+        origin,
+        crs: frame.name(),
+        cloud: result.cloud,
+        trajectory_rows,
+        container_error: result.container_error,
+    })
+}
+
+/// Writes the trajectory CSV (time, lat, lon, h, E, N, U, roll, pitch, yaw,
+/// fix): GPS seconds, WGS84 degrees and ellipsoidal metres of the VRP, its
+/// ENU metres, NED/FRD 3-2-1 Euler angles in degrees (yaw clockwise from
+/// north), and the fix quality. Written to a temporary file and renamed.
+pub fn write_trajectory_csv(track: &PoseTrack, frame: &OutputFrame, path: &Path) -> Result<usize> {
+    use std::fmt::Write as _;
+    let plane = match frame {
+        OutputFrame::Enu(p) | OutputFrame::Utm(p, _) | OutputFrame::Ecef(p) => p,
+    };
+    let samples = track.samples();
+    let mut text = String::with_capacity(samples.len() * 160);
+    text.push_str(
+        "time_gps_s,lat_deg,lon_deg,height_m,east_m,north_m,up_m,roll_deg,pitch_deg,yaw_deg,fix\n",
+    );
+    for s in &samples {
+        let p = s.pose.position_enu_m;
+        let g = plane.enu_to_geodetic(&p);
+        let a = s.pose.attitude_angles();
+        let _ = writeln!(
+            text,
+            "{:.6},{:.9},{:.9},{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{}",
+            s.time_s,
+            g.lat_deg,
+            g.lon_deg,
+            g.height_m,
+            p.x,
+            p.y,
+            p.z,
+            a.roll_deg,
+            a.pitch_deg,
+            a.heading_deg,
+            s.fix_quality.name()
+        );
+    }
+    let temp = path.with_extension("csv.partial");
+    std::fs::write(&temp, text).map_err(|source| Error::Io {
+        path: temp.clone(),
+        source,
+    })?;
+    std::fs::rename(&temp, path).map_err(|source| Error::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    Ok(samples.len())
+}

@@ -1,0 +1,356 @@
+//! The parallel packet pipeline shared by `decode` and `convert`.
+//!
+//! Data packets are gathered in order into a reused buffer; every
+//! [`CHUNK_PACKETS`] packets the chunk is split into tasks of
+//! [`TASK_PACKETS`] that rayon decodes in parallel, each with its neighbours
+//! as context for the rotor fit (so results do not depend on chunking). Each
+//! task hands its points to a [`PointStage`] (sensor frame for `decode`, the
+//! georeferencing chain for `convert`), and the ordered slabs go through a
+//! bounded channel to one writer thread: memory stays bounded whatever the
+//! input length.
+
+use std::path::Path;
+
+use rayon::prelude::*;
+use vlp16::decoder::MAX_FIT_PACKETS;
+use vlp16::packet::DATA_PACKET_SIZE;
+use vlp16::{DataPacket, DecodeCounts, Decoder, PointBatch};
+
+use crate::error::{Error, Result};
+use crate::las_output::{CloudOptions, CloudPoints, CloudSummary, CloudWriter};
+use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
+
+/// Packets decoded per parallel task.
+pub const TASK_PACKETS: usize = 256;
+/// Packets gathered before the tasks are handed to the thread pool.
+pub const CHUNK_PACKETS: usize = 8 * TASK_PACKETS;
+
+/// Counters a [`PointStage`] keeps: points it dropped, by reason index.
+pub type StageDrops = [u64; 4];
+
+/// What happens to decoded sensor-frame points before they are written.
+pub trait PointStage: Sync {
+    /// Appends the points of `batch` that survive the stage to `out`,
+    /// counting the others in `drops` (indices are the stage's own reasons).
+    fn process(&self, batch: &PointBatch, out: &mut CloudPoints, drops: &mut StageDrops);
+}
+
+/// What the pipeline did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PipelineSummary {
+    /// Decoder counts (packets, points, zero distances, out of range, ...).
+    pub counts: DecodeCounts,
+    /// Points the stage dropped, by its reasons.
+    pub stage_drops: StageDrops,
+    /// Data packets skipped as corrupt (bad block flag or azimuth).
+    pub bad_packets: u64,
+    /// The first corrupt packet: record index, byte offset, reason.
+    pub first_bad_packet: Option<(u64, u64, String)>,
+    /// First and last firing time of the decoded points, seconds on the
+    /// pipeline's time scale.
+    pub time_span_s: Option<(f64, f64)>,
+    /// The cloud written.
+    pub cloud: CloudSummary,
+    /// Damage at the end of the container (decoding stopped there), if any.
+    pub container_error: Option<String>,
+}
+
+/// Where a gathered data packet came from, and its hour.
+#[derive(Debug, Clone, Copy)]
+struct PacketOrigin {
+    record_index: u64,
+    offset: u64,
+    hour_base_s: f64,
+}
+
+/// Data packets gathered for decoding, copied into one reused buffer (MCAP
+/// payloads live in a decompression buffer that the next message reuses).
+#[derive(Debug, Default)]
+struct PacketArena {
+    bytes: Vec<u8>,
+    origins: Vec<PacketOrigin>,
+}
+
+impl PacketArena {
+    fn push(&mut self, packet: &[u8], origin: PacketOrigin) {
+        self.bytes.extend_from_slice(packet);
+        self.origins.push(origin);
+    }
+
+    fn len(&self) -> usize {
+        self.origins.len()
+    }
+
+    fn drop_front(&mut self, n: usize) {
+        self.bytes.drain(..n * DATA_PACKET_SIZE);
+        self.origins.drain(..n);
+    }
+
+    fn views(&self) -> Vec<&DataPacket> {
+        self.bytes
+            .chunks_exact(DATA_PACKET_SIZE)
+            .map(|b| DataPacket::from_bytes(b).expect("validated when gathered"))
+            .collect()
+    }
+}
+
+/// Runs the pipeline over the data packets of `bytes` into a cloud at `output`.
+///
+/// `first_hour_s` is the start of the first packet's hour on the pipeline's
+/// time scale (e.g. GPS seconds, or 0 for seconds past the hour); the hour
+/// advances at each top-of-hour wrap of the packet counters. `progress` is
+/// told the byte offset reached after each chunk.
+#[allow(clippy::too_many_arguments)]
+pub fn run(
+    bytes: &[u8],
+    input: InputOptions,
+    decoder: &Decoder,
+    first_hour_s: f64,
+    stage: &dyn PointStage,
+    cloud_options: CloudOptions,
+    output: &Path,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<PipelineSummary> {
+    let context = decoder
+        .config()
+        .azimuth_fit_packets
+        .clamp(1, MAX_FIT_PACKETS)
+        / 2
+        + 1;
+    let mut summary = PipelineSummary {
+        counts: DecodeCounts::default(),
+        stage_drops: [0; 4],
+        bad_packets: 0,
+        first_bad_packet: None,
+        time_span_s: None,
+        cloud: CloudSummary {
+            points: 0,
+            min: [f64::NAN; 3],
+            max: [f64::NAN; 3],
+        },
+        container_error: None,
+    };
+    let (sender, receiver) = crossbeam_channel::bounded::<Vec<CloudPoints>>(2);
+    let writer_thread = {
+        let mut writer = CloudWriter::create(output, cloud_options)?;
+        std::thread::spawn(move || -> Result<CloudSummary> {
+            for slabs in receiver {
+                for slab in &slabs {
+                    writer.write(slab)?;
+                }
+            }
+            writer.finish()
+        })
+    };
+    let outcome = (|| -> Result<Option<String>> {
+        let mut tracker = vlp16::clock::HourTracker::new(first_hour_s);
+        let mut pending = PacketArena::default();
+        let mut first_undecoded = 0usize;
+        let walk = for_each_payload(bytes, input, |payload| {
+            if payload.kind != PayloadKind::Data {
+                return Ok(());
+            }
+            let packet = match DataPacket::from_bytes(payload.bytes) {
+                Ok(p) => p,
+                Err(e) => {
+                    summary.bad_packets += 1;
+                    summary.first_bad_packet.get_or_insert((
+                        payload.record_index,
+                        payload.offset,
+                        e.to_string(),
+                    ));
+                    return Ok(());
+                }
+            };
+            let hour_base_s = tracker.hour_of(packet.timestamp_us());
+            pending.push(
+                payload.bytes,
+                PacketOrigin {
+                    record_index: payload.record_index,
+                    offset: payload.offset,
+                    hour_base_s,
+                },
+            );
+            if pending.len() >= first_undecoded + CHUNK_PACKETS + context {
+                let end = pending.len() - context;
+                decode_range(
+                    decoder,
+                    stage,
+                    &pending,
+                    first_undecoded,
+                    end,
+                    &mut summary,
+                    &sender,
+                )?;
+                let keep_from = end - context.min(end);
+                pending.drop_front(keep_from);
+                first_undecoded = end - keep_from;
+                progress(payload.offset);
+            }
+            Ok(())
+        })?;
+        let end = pending.len();
+        decode_range(
+            decoder,
+            stage,
+            &pending,
+            first_undecoded,
+            end,
+            &mut summary,
+            &sender,
+        )?;
+        progress(bytes.len() as u64);
+        Ok(walk.container_error)
+    })();
+    drop(sender);
+    let written = writer_thread
+        .join()
+        .map_err(|_| Error::NoData("the cloud writer thread panicked".into()))?;
+    summary.container_error = outcome?;
+    summary.cloud = written?;
+    Ok(summary)
+}
+
+/// Decodes `pending[start..end]` in parallel tasks and sends the slabs, in order.
+fn decode_range(
+    decoder: &Decoder,
+    stage: &dyn PointStage,
+    pending: &PacketArena,
+    start: usize,
+    end: usize,
+    summary: &mut PipelineSummary,
+    sender: &crossbeam_channel::Sender<Vec<CloudPoints>>,
+) -> Result<()> {
+    if start >= end {
+        return Ok(());
+    }
+    let views = pending.views();
+    let origins = &pending.origins;
+    let tasks: Vec<(usize, usize)> = (start..end)
+        .step_by(TASK_PACKETS)
+        .map(|a| (a, (a + TASK_PACKETS).min(end)))
+        .collect();
+    struct TaskOutput {
+        points: CloudPoints,
+        counts: DecodeCounts,
+        drops: StageDrops,
+        span: Option<(f64, f64)>,
+        bad: u64,
+        first_bad: Option<(u64, u64, String)>,
+    }
+    let results: Vec<TaskOutput> = tasks
+        .par_iter()
+        .map(|&(a, b)| {
+            let mut batch = PointBatch::with_capacity((b - a) * 384);
+            let mut out = TaskOutput {
+                points: CloudPoints::default(),
+                counts: DecodeCounts::default(),
+                drops: [0; 4],
+                span: None,
+                bad: 0,
+                first_bad: None,
+            };
+            for i in a..b {
+                match decoder.decode_in_context(&views, i, origins[i].hour_base_s, &mut batch) {
+                    Ok(c) => out.counts.merge(&c),
+                    Err(e) => {
+                        out.bad += 1;
+                        out.first_bad.get_or_insert((
+                            origins[i].record_index,
+                            origins[i].offset,
+                            e.to_string(),
+                        ));
+                    }
+                }
+            }
+            out.span = time_span(&batch.time_s);
+            stage.process(&batch, &mut out.points, &mut out.drops);
+            out
+        })
+        .collect();
+    let mut slabs = Vec::with_capacity(results.len());
+    for r in results {
+        summary.counts.merge(&r.counts);
+        summary.bad_packets += r.bad;
+        for (total, d) in summary.stage_drops.iter_mut().zip(r.drops) {
+            *total += d;
+        }
+        if summary.first_bad_packet.is_none() {
+            summary.first_bad_packet = r.first_bad;
+        }
+        if let Some((a, b)) = r.span {
+            let s = summary.time_span_s.get_or_insert((a, b));
+            s.0 = s.0.min(a);
+            s.1 = s.1.max(b);
+        }
+        slabs.push(r.points);
+    }
+    sender
+        .send(slabs)
+        .map_err(|_| Error::NoData("the cloud writer stopped early".into()))?;
+    Ok(())
+}
+
+fn time_span(times: &[f64]) -> Option<(f64, f64)> {
+    times
+        .iter()
+        .fold(None, |acc: Option<(f64, f64)>, &t| match acc {
+            None => Some((t, t)),
+            Some((a, b)) => Some((a.min(t), b.max(t))),
+        })
+}
+
+/// Appends one point's attributes (all but the coordinates) from a decoded
+/// batch: intensity ×256 (8 → 16 bit), scan angle = azimuth in (−180, 180],
+/// user data = ring, extra bytes ring (u16), azimuth (f32), range (f32).
+#[inline]
+pub fn push_attributes(batch: &PointBatch, i: usize, point_source_id: u16, out: &mut CloudPoints) {
+    let azimuth = batch.azimuth_deg[i];
+    out.time_s.push(batch.time_s[i]);
+    out.intensity.push(u16::from(batch.intensity[i]) << 8);
+    out.return_number.push(batch.return_number[i]);
+    out.number_of_returns.push(batch.number_of_returns[i]);
+    out.classification.push(0);
+    out.scan_angle_deg.push(if azimuth > 180.0 {
+        azimuth - 360.0
+    } else {
+        azimuth
+    });
+    out.user_data.push(batch.ring[i].min(255) as u8);
+    out.point_source_id.push(point_source_id);
+    out.extra.extend_from_slice(&batch.ring[i].to_le_bytes());
+    out.extra.extend_from_slice(&azimuth.to_le_bytes());
+    out.extra.extend_from_slice(&batch.range_m[i].to_le_bytes());
+}
+
+/// Reserves room in `out` for `n` more points.
+pub fn reserve(out: &mut CloudPoints, n: usize) {
+    out.x.reserve(n);
+    out.y.reserve(n);
+    out.z.reserve(n);
+    out.time_s.reserve(n);
+    out.intensity.reserve(n);
+    out.return_number.reserve(n);
+    out.number_of_returns.reserve(n);
+    out.classification.reserve(n);
+    out.scan_angle_deg.reserve(n);
+    out.user_data.reserve(n);
+    out.point_source_id.reserve(n);
+    out.extra.reserve(n * 10);
+}
+
+/// The `decode` stage: points stay in the LiDAR frame.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SensorFrame;
+
+impl PointStage for SensorFrame {
+    fn process(&self, batch: &PointBatch, out: &mut CloudPoints, _drops: &mut StageDrops) {
+        reserve(out, batch.len());
+        for i in 0..batch.len() {
+            out.x.push(f64::from(batch.x[i]));
+            out.y.push(f64::from(batch.y[i]));
+            out.z.push(f64::from(batch.z[i]));
+            push_attributes(batch, i, 0, out);
+        }
+    }
+}
