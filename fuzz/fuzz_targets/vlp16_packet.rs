@@ -59,18 +59,7 @@ libfuzzer_sys::fuzz_target!(|data: &[u8]| {
         packets.insert(0, p);
     }
 
-    // KNOWN BUG (reported, regression test in crates/vlp16/tests/
-    // fuzz_regressions.rs): detect_model overflows on a block azimuth above
-    // 36000. Until it is fixed, such packets are kept from it here so the
-    // run can find other bugs; set VLP16_FUZZ_ALL=1 to include them.
-    let include_all = std::env::var_os("VLP16_FUZZ_ALL").is_some();
-    if include_all
-        || packets
-            .iter()
-            .all(|p| p.blocks.iter().all(|b| b.azimuth_cdeg() <= 36_000))
-    {
-        let _ = detect_model(&packets);
-    }
+    let _ = detect_model(&packets);
 
     // The first byte picks the decoder options, so ranges and return
     // selections are explored too.

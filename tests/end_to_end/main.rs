@@ -2,6 +2,7 @@
 //! per area. Shared captures are read from ../shared/data beside the
 //! checkout; files in tests/fixtures are made by the project itself.
 
+mod accuracy;
 mod convert;
 mod decode;
 mod fixtures;
@@ -10,3 +11,4 @@ mod reference_pcd;
 mod support;
 
 mod info;
+mod simulate;

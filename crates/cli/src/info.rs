@@ -449,11 +449,11 @@ fn print_log(out: &mut String, r: &Value) {
             );
         }
     }
-    if let Value::Object(fix) = &r["fix_quality"] {
-        if !fix.is_empty() {
-            let parts: Vec<String> = fix.iter().map(|(q, n)| format!("{q} {n}")).collect();
-            wln!(out, "  fix quality: {}", parts.join(", "));
-        }
+    if let Value::Object(fix) = &r["fix_quality"]
+        && !fix.is_empty()
+    {
+        let parts: Vec<String> = fix.iter().map(|(q, n)| format!("{q} {n}")).collect();
+        wln!(out, "  fix quality: {}", parts.join(", "));
     }
     let gaps = r["gap_count"].as_u64().unwrap_or(0);
     if gaps == 0 {

@@ -7,6 +7,7 @@ mod decode;
 mod info;
 mod input;
 mod progress;
+mod simulate;
 
 use std::process::ExitCode;
 
@@ -28,6 +29,8 @@ enum Command {
     Info(info::InfoArgs),
     /// The whole georeferencing pipeline: LiDAR + IMU + GNSS → a cloud in a world frame.
     Convert(convert::ConvertArgs),
+    /// Synthetic sensor logs with ground truth, for tests and accuracy studies.
+    Simulate(simulate::SimulateArgs),
 }
 
 fn main() -> ExitCode {
@@ -47,6 +50,7 @@ fn main() -> ExitCode {
         Command::Decode(args) => decode::run(args),
         Command::Info(args) => info::run(args),
         Command::Convert(args) => convert::run(args),
+        Command::Simulate(args) => simulate::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -44,7 +44,7 @@
 //!     })
 //!     .collect();
 //! let report = estimate(&pairs, &SyncConfig::default()).unwrap();
-//! let m = report.mapping();
+//! let m = report.mapping().unwrap();
 //! assert!((m.offset_s - 100.001).abs() < 1e-9);
 //! assert!(m.skew.abs() < 1e-9);
 //! assert!((m.to_host(0.5) - 100.501).abs() < 1e-9);
@@ -203,20 +203,15 @@ pub struct SyncReport {
 }
 
 impl SyncReport {
-    /// The segment with the most samples (the first of equals).
-    pub fn primary(&self) -> &SyncSegment {
-        let mut best = &self.segments[0];
-        for s in &self.segments[1..] {
-            if s.samples > best.samples {
-                best = s;
-            }
-        }
-        best
+    /// The segment with the most samples (the first of equals); `None` only
+    /// for a report with no segments (never from [`estimate`]).
+    pub fn primary(&self) -> Option<&SyncSegment> {
+        self.segments.iter().rev().max_by_key(|s| s.samples)
     }
 
     /// The primary segment's mapping.
-    pub fn mapping(&self) -> ClockMapping {
-        self.primary().mapping
+    pub fn mapping(&self) -> Option<ClockMapping> {
+        self.primary().map(|s| s.mapping)
     }
 
     /// The segment holding input pair `index`.
@@ -375,13 +370,13 @@ impl Segment {
 
 /// Appends `p` (x ≥ every hull x) to a lower hull, keeping it convex.
 fn push_lower_hull(hull: &mut Vec<(f64, f64)>, p: (f64, f64)) {
-    if let Some(&last) = hull.last() {
-        if p.0 == last.0 {
-            if p.1 >= last.1 {
-                return;
-            }
-            hull.pop();
+    if let Some(&last) = hull.last()
+        && p.0 == last.0
+    {
+        if p.1 >= last.1 {
+            return;
         }
+        hull.pop();
     }
     while hull.len() >= 2 {
         let o = hull[hull.len() - 2];

@@ -18,7 +18,8 @@ use crate::error::{Error, Result};
 pub struct Navigation {
     /// Attitude samples, sorted by time, duplicates removed.
     pub attitudes: Vec<AttitudeSample>,
-    /// Position fixes, sorted by time, duplicates removed.
+    /// Position fixes, sorted by time (an epoch may appear as both an
+    /// absolute position and a baseline).
     pub positions: Vec<PositionFix>,
     /// Formats read, by role (`imu`, `gnss`).
     pub formats: BTreeMap<&'static str, &'static str>,
@@ -230,10 +231,11 @@ impl Navigation {
             .sort_by(|a, b| a.time.seconds.total_cmp(&b.time.seconds));
         self.attitudes
             .dedup_by(|a, b| a.time.seconds == b.time.seconds);
+        // Fixes are not deduplicated here: a receiver reports the same epoch
+        // as an absolute position and as a baseline, and the trajectory keeps
+        // the kind the rig asks for (and drops its own duplicates).
         self.positions
             .sort_by(|a, b| a.time.seconds.total_cmp(&b.time.seconds));
-        self.positions
-            .dedup_by(|a, b| a.time.seconds == b.time.seconds);
     }
 }
 

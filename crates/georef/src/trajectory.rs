@@ -159,7 +159,9 @@ pub struct TrackConfig {
     /// `imu.heading_offset_deg`).
     pub heading_offset_deg: f64,
     /// No pose across an interval longer than this between two attitude
-    /// samples or two fixes, seconds (see [`GAP_TOLERANCE_S`]).
+    /// samples or two fixes, seconds (see [`GAP_TOLERANCE_S`]); a stream
+    /// whose own nominal (median) interval is longer is judged against 1.5 ×
+    /// that interval instead, so a 1 Hz receiver is not all gaps.
     pub max_gap_s: f64,
     /// Fixes below this quality give no position.
     pub require_fix: RequiredFix,
@@ -513,12 +515,12 @@ fn locate(times: &[f64], hint: &mut usize, t: f64) -> usize {
     i
 }
 
-/// A fix after conversion to ENU, before the lever arm.
-struct AntennaFix {
+/// A fix in ENU: first the antenna, then (after the lever arm) the VRP.
+struct FixKnot {
     time_s: f64,
     quality: FixQuality,
     accepted: bool,
-    antenna_enu_m: Vector3<f64>,
+    position_enu_m: Vector3<f64>,
     velocity_enu_m_s: Option<Vector3<f64>>,
 }
 
@@ -578,8 +580,8 @@ impl PoseTrack {
                 samples.len()
             )));
         }
-        let gap = config.max_gap_s + GAP_TOLERANCE_S;
         let attitude_times: Vec<f64> = samples.iter().map(|s| s.0).collect();
+        let gap = gap_limit(config.max_gap_s, &attitude_times);
         let attitude: Vec<AttitudeInterval> = samples
             .windows(2)
             .map(|w| attitude_interval(w[0], w[1], gap))
@@ -591,7 +593,7 @@ impl PoseTrack {
             PositionSource::BaselineNed { base } => Some(LocalTangentPlane::new(base)),
             PositionSource::Geodetic => None,
         };
-        let mut antenna: Vec<AntennaFix> = Vec::with_capacity(fixes.len());
+        let mut antenna: Vec<FixKnot> = Vec::with_capacity(fixes.len());
         for f in fixes {
             // A NED vector in a local frame → the same vector in our ENU axes.
             let local_ned_to_ecef = |v: &Vector3<f64>, frame: &LocalTangentPlane| {
@@ -653,11 +655,11 @@ impl PoseTrack {
                 stats.fixes_invalid += 1;
                 continue;
             }
-            antenna.push(AntennaFix {
+            antenna.push(FixKnot {
                 time_s: f.time.seconds,
                 quality: f.quality,
                 accepted: config.require_fix.accepts(f.quality),
-                antenna_enu_m,
+                position_enu_m: antenna_enu_m,
                 velocity_enu_m_s,
             });
         }
@@ -668,44 +670,36 @@ impl PoseTrack {
 
         // VRP = antenna − R(t)·lever arm; its velocity loses ω × (R·lever arm).
         let lever = config.antenna_lever_arm_m;
-        let mut knots: Vec<(f64, FixQuality, bool, Vector3<f64>, Option<Vector3<f64>>)> =
-            Vec::with_capacity(antenna.len());
+        let mut knots: Vec<FixKnot> = Vec::with_capacity(antenna.len());
         let (att_start, att_end) = (attitude_times[0], attitude_times[attitude_times.len() - 1]);
         let mut hint = 0;
-        for f in &antenna {
+        for mut f in antenna {
             if !f.accepted {
                 stats.fixes_below_quality += 1;
-                knots.push((f.time_s, f.quality, false, f.antenna_enu_m, None));
+                f.velocity_enu_m_s = None;
+                knots.push(f);
                 continue;
             }
-            if lever == Vector3::zeros() {
-                knots.push((
-                    f.time_s,
-                    f.quality,
-                    true,
-                    f.antenna_enu_m,
-                    f.velocity_enu_m_s,
-                ));
-                stats.fixes_used += 1;
-                continue;
+            if lever != Vector3::zeros() {
+                if !(f.time_s >= att_start && f.time_s <= att_end) {
+                    stats.fixes_without_attitude += 1;
+                    continue;
+                }
+                let i = locate(&attitude_times, &mut hint, f.time_s);
+                let seg = &attitude[i];
+                if !seg.usable {
+                    stats.fixes_without_attitude += 1;
+                    continue;
+                }
+                let s = (f.time_s - attitude_times[i]) * seg.inv_dt;
+                let arm_enu = seg.at(s) * lever;
+                f.position_enu_m -= arm_enu;
+                f.velocity_enu_m_s = f
+                    .velocity_enu_m_s
+                    .map(|v| v - seg.angular_velocity_enu(s).cross(&arm_enu));
             }
-            if !(f.time_s >= att_start && f.time_s <= att_end) {
-                stats.fixes_without_attitude += 1;
-                continue;
-            }
-            let i = locate(&attitude_times, &mut hint, f.time_s);
-            let seg = &attitude[i];
-            if !seg.usable {
-                stats.fixes_without_attitude += 1;
-                continue;
-            }
-            let s = (f.time_s - attitude_times[i]) * seg.inv_dt;
-            let arm_enu = seg.at(s) * lever;
-            let vel = f
-                .velocity_enu_m_s
-                .map(|v| v - seg.angular_velocity_enu(s).cross(&arm_enu));
-            knots.push((f.time_s, f.quality, true, f.antenna_enu_m - arm_enu, vel));
             stats.fixes_used += 1;
+            knots.push(f);
         }
         if knots.len() < 2 {
             return Err(Error::NoData(format!(
@@ -717,22 +711,27 @@ impl PoseTrack {
                 stats.fixes_without_attitude
             )));
         }
-        let position_times: Vec<f64> = knots.iter().map(|k| k.0).collect();
+        let position_times: Vec<f64> = knots.iter().map(|k| k.time_s).collect();
+        let gap = gap_limit(config.max_gap_s, &position_times);
         let position: Vec<PositionInterval> = knots
             .windows(2)
             .map(|w| {
-                let (t0, q0, ok0, p0, v0) = w[0];
-                let (t1, q1, ok1, p1, v1) = w[1];
-                let dt = t1 - t0;
-                let status = if !(ok0 && ok1) {
+                let (k0, k1) = (&w[0], &w[1]);
+                let dt = k1.time_s - k0.time_s;
+                let status = if !(k0.accepted && k1.accepted) {
                     IntervalStatus::NoFix
                 } else if dt > gap {
                     IntervalStatus::Gap
                 } else {
                     IntervalStatus::Usable
                 };
+                let (p0, p1) = (k0.position_enu_m, k1.position_enu_m);
                 let dp = p1 - p0;
-                let (b, c, d) = match (config.position_interp, v0, v1) {
+                let (b, c, d) = match (
+                    config.position_interp,
+                    k0.velocity_enu_m_s,
+                    k1.velocity_enu_m_s,
+                ) {
                     (PositionInterp::CubicHermite, Some(v0), Some(v1)) => {
                         let (m0, m1) = (v0 * dt, v1 * dt);
                         (m0, dp * 3.0 - m0 * 2.0 - m1, -dp * 2.0 + m0 + m1)
@@ -746,7 +745,7 @@ impl PoseTrack {
                     d,
                     inv_dt: 1.0 / dt,
                     status,
-                    quality: q0.min(q1),
+                    quality: k0.quality.min(k1.quality),
                 }
             })
             .collect();
@@ -844,6 +843,24 @@ impl PoseTrack {
             })
             .collect()
     }
+}
+
+/// The longest interval of a stream that is not a gap: `max_gap_s`, or 1.5 ×
+/// the stream's own median interval when that is longer (a 1 Hz receiver's
+/// fixes are 1 s apart by design, not across gaps), plus the rounding slack.
+fn gap_limit(max_gap_s: f64, times: &[f64]) -> f64 {
+    let mut intervals: Vec<f64> = times
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 0.0)
+        .collect();
+    let nominal = if intervals.is_empty() {
+        0.0
+    } else {
+        let mid = intervals.len() / 2;
+        *intervals.select_nth_unstable_by(mid, f64::total_cmp).1
+    };
+    max_gap_s.max(1.5 * nominal) + GAP_TOLERANCE_S
 }
 
 fn attitude_interval(

@@ -77,7 +77,7 @@ fn skew_50_ppm_60_s_at_100_hz() {
     let report = estimate(&pairs, &config()).unwrap();
     assert_eq!(report.segments.len(), 1);
     assert_eq!(report.samples, 6000);
-    let m = report.mapping();
+    let m = report.mapping().unwrap();
     assert_eq!(m.reference_s, S0);
     let offset_err = m.offset_s - TRUE_OFFSET;
     assert!(
@@ -89,7 +89,7 @@ fn skew_50_ppm_60_s_at_100_hz() {
     assert_maps_like_truth(&m, skew, (S0, S0 + 60.0), 50e-6);
     // Residual latency: the exponential jitter (median 2 ms · ln 2, 95 %
     // near 6.4 ms with the spikes) and the spikes at the top.
-    let l = report.primary().latency;
+    let l = report.primary().unwrap().latency;
     assert!(l.min_s > -1e-9 && l.min_s < 1e-6, "{l:?}");
     assert!(
         (l.median_s - 2e-3 * std::f64::consts::LN_2).abs() < 0.15e-3,
@@ -108,7 +108,7 @@ fn no_skew() {
     let mut rng = SplitMix(12);
     let pairs = stream(&mut rng, S0, 100.0, 60.0, 0.0);
     let report = estimate(&pairs, &config()).unwrap();
-    let m = report.mapping();
+    let m = report.mapping().unwrap();
     assert!((m.offset_s - TRUE_OFFSET).abs() < 50e-6);
     assert!(m.skew.abs() < 2e-6, "skew {:.3} ppm", m.skew * 1e6);
     assert_maps_like_truth(&m, 0.0, (S0, S0 + 60.0), 50e-6);
@@ -118,7 +118,10 @@ fn no_skew() {
 fn without_the_known_delay_the_offset_includes_it() {
     let mut rng = SplitMix(13);
     let pairs = stream(&mut rng, S0, 100.0, 60.0, 0.0);
-    let m = estimate(&pairs, &SyncConfig::default()).unwrap().mapping();
+    let m = estimate(&pairs, &SyncConfig::default())
+        .unwrap()
+        .mapping()
+        .unwrap();
     assert!((m.offset_s - TRUE_OFFSET - FIXED_LATENCY).abs() < 50e-6);
 }
 
@@ -126,7 +129,7 @@ fn without_the_known_delay_the_offset_includes_it() {
 fn a_skew_beyond_the_bound_is_clamped_to_it() {
     let mut rng = SplitMix(14);
     let pairs = stream(&mut rng, S0, 100.0, 60.0, 300e-6);
-    let m = estimate(&pairs, &config()).unwrap().mapping();
+    let m = estimate(&pairs, &config()).unwrap().mapping().unwrap();
     assert_eq!(m.skew, 1e-4);
     // Still a lower bound: every sample's residual latency is ≥ 0.
     for &(s, r) in &pairs {
@@ -145,7 +148,7 @@ fn an_initial_transient_does_not_move_the_envelope() {
     }
     let report = estimate(&pairs, &config()).unwrap();
     assert_eq!(report.segments.len(), 1);
-    let m = report.mapping();
+    let m = report.mapping().unwrap();
     assert!((m.skew - skew).abs() < 2e-6, "skew {:.3} ppm", m.skew * 1e6);
     assert_maps_like_truth(&m, skew, (S0 + 1.0, S0 + 60.0), 50e-6);
 }
@@ -187,7 +190,7 @@ fn few_samples() {
     let pairs = stream(&mut rng, S0, 10.0, 0.3, 50e-6);
     assert_eq!(pairs.len(), 3);
     let report = estimate(&pairs, &config()).unwrap();
-    let m = report.mapping();
+    let m = report.mapping().unwrap();
     assert!(m.skew.abs() <= 1e-4);
     // A lower bound, within the worst latency of the truth.
     let worst = pairs
@@ -200,7 +203,7 @@ fn few_samples() {
         assert!((-1e-6..=worst).contains(&err), "{err}");
     }
     // One sample: the offset is its r − s − delay, no skew.
-    let one = estimate(&pairs[..1], &config()).unwrap().mapping();
+    let one = estimate(&pairs[..1], &config()).unwrap().mapping().unwrap();
     assert_eq!(one.skew, 0.0);
     assert!((one.to_host(pairs[0].0) + FIXED_LATENCY - pairs[0].1).abs() < 1e-6);
     // None: an error. Non-finite pairs are skipped and counted.
@@ -235,8 +238,8 @@ fn online_sync_matches_the_batch_estimate() {
     }
     assert_eq!(online.segments(), 1);
     assert_eq!(online.current_samples(), pairs.len());
-    let batch = estimate(&pairs, &config()).unwrap().mapping();
-    assert_eq!(online.mapping().unwrap(), batch);
+    let batch = estimate(&pairs, &config()).unwrap().mapping().unwrap();
+    assert_eq!(online.mapping(), Some(batch));
     assert_maps_like_truth(&batch, skew, (S0, S0 + 60.0), 50e-6);
 }
 
@@ -255,8 +258,8 @@ fn sensor_a_time_to_sensor_b_time_through_the_host() {
             (b, b + h0 + b_skew * b + FIXED_LATENCY + jitter(&mut rng))
         })
         .collect();
-    let a = estimate(&a_pairs, &config()).unwrap().mapping();
-    let b = estimate(&b_pairs, &config()).unwrap().mapping();
+    let a = estimate(&a_pairs, &config()).unwrap().mapping().unwrap();
+    let b = estimate(&b_pairs, &config()).unwrap().mapping().unwrap();
     for k in 0..=10 {
         let s = S0 + 6.0 * k as f64;
         let host = true_host(s, 50e-6);
@@ -281,6 +284,6 @@ fn velodyne_packet_delay_is_removed_by_the_known_delay() {
         known_delay_s: packet,
         ..SyncConfig::default()
     };
-    let m = estimate(&pairs, &cfg).unwrap().mapping();
+    let m = estimate(&pairs, &cfg).unwrap().mapping().unwrap();
     assert_maps_like_truth(&m, 0.0, (S0, S0 + 59.0), 5e-6);
 }

@@ -705,3 +705,57 @@ fn cursor_gives_identical_results_to_pose_at_in_any_order() {
     queries.sort_by(f64::total_cmp);
     check(&queries);
 }
+
+#[test]
+fn config_from_a_rig_file() {
+    let text = r#"
+[imu]
+mount_rpy_deg = [180.0, 0.0, 0.0]
+heading_offset_deg = 3.0
+
+[gnss]
+position = "baseline"
+base_llh = [50.0755, 14.4378, 250.0]
+antenna_lever_arm_m = [0.5, 0.0, 1.5]
+require_fix = "rtk-float"
+
+[time]
+max_gap_s = 0.25
+"#;
+    let rig = georef::rig::Rig::from_toml_str(text, "rig.toml").unwrap();
+    let c = TrackConfig::from_rig(&rig, base()).unwrap();
+    assert_eq!(
+        c.position_source,
+        PositionSource::BaselineNed { base: base() }
+    );
+    assert_eq!(c.antenna_lever_arm_m, Vector3::new(0.5, 0.0, 1.5));
+    assert_eq!(c.heading_offset_deg, 3.0);
+    assert_eq!(c.max_gap_s, 0.25);
+    assert_eq!(c.require_fix, RequiredFix::RtkFloat);
+    assert_eq!(c.position_interp, PositionInterp::Linear);
+    close(c.imu_mount * Vector3::z(), -Vector3::z(), 1e-12);
+    assert_eq!(c.tangent_plane.origin(), base());
+}
+
+#[test]
+fn a_1_hz_receiver_is_not_all_gaps_but_a_missing_second_still_is() {
+    // max_gap_s 0.1 s (the rig default) with fixes 1 s apart: the stream's
+    // own nominal interval sets the limit (1.5 s), so only the 3 s hole is a gap.
+    let att: Vec<_> = times(T0, 0.01, 1001)
+        .map(|t| attitude(t, heading(0.0)))
+        .collect();
+    let fixes: Vec<_> = [0.0, 1.0, 2.0, 3.0, 6.0, 7.0, 8.0, 9.0, 10.0]
+        .iter()
+        .map(|dt| fix(T0 + dt, Vector3::new(*dt, 0.0, 0.0), None))
+        .collect();
+    let mut c = config();
+    c.max_gap_s = 0.1;
+    let track = PoseTrack::new(&c, &att, &fixes).unwrap();
+    close(
+        track.pose_at(T0 + 1.5).unwrap().position_enu_m,
+        Vector3::new(1.5, 0.0, 0.0),
+        1e-9,
+    );
+    assert_eq!(track.pose_at(T0 + 4.5), Err(NoPose::Gap));
+    assert!(track.pose_at(T0 + 8.5).is_ok());
+}

@@ -632,7 +632,7 @@ impl Scene {
             ));
         }
         for (i, d) in self.gnss.dropouts.iter().enumerate() {
-            if !(d.end_s > d.start_s) {
+            if d.end_s.partial_cmp(&d.start_s) != Some(std::cmp::Ordering::Greater) {
                 return Err(bad(
                     &format!("gnss.dropouts[{i}].end_s"),
                     "must exceed start_s",
@@ -705,7 +705,10 @@ impl Scene {
             let normal = v3(p.normal)
                 .try_normalize(1e-12)
                 .ok_or_else(|| bad(&format!("planes[{i}].normal"), "must not be zero"))?;
-            if p.half_extents_m.iter().any(|e| !(*e > 0.0)) {
+            if p.half_extents_m
+                .iter()
+                .any(|e| !(e.is_finite() && *e > 0.0))
+            {
                 return Err(bad(&format!("planes[{i}].half_extents_m"), "must be > 0"));
             }
             let (u, v) = plane_axes(&normal);
@@ -745,7 +748,7 @@ impl Scene {
                 radius_m,
                 clockwise,
             } => {
-                if !(*radius_m > 0.0) {
+                if !(radius_m.is_finite() && *radius_m > 0.0) {
                     return Err(bad("motion.path.radius_m", "must be > 0"));
                 }
                 Path::circle(
@@ -760,7 +763,7 @@ impl Scene {
                 heading_deg,
                 radius_m,
             } => {
-                if !(*radius_m > 0.0) {
+                if !(radius_m.is_finite() && *radius_m > 0.0) {
                     return Err(bad("motion.path.radius_m", "must be > 0"));
                 }
                 Path::figure_eight(v3(*start_m), heading_direction(*heading_deg), *radius_m)

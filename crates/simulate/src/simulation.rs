@@ -514,7 +514,6 @@ impl Simulation {
         }
         // Position packets at whole UTC seconds of the LiDAR clock.
         let mut position = Vec::new();
-        let leap = f64::from(self.scene.time.leap_seconds);
         let interval = cfg.position_packet_interval_s;
         let start_reading = clock.reading(0.0); // seconds after the start
         let first = ((since_hour + start_reading) / interval).ceil(); // in intervals past the hour
@@ -550,7 +549,6 @@ impl Simulation {
             let mut sentence = Vec::new();
             encode_rmc("GP", &rmc, &mut sentence);
             let bytes = position_packet(counter_us, 2, &sentence);
-            let _ = leap;
             position.push(TimedMessage {
                 host_receive_ns: link.receive_ns(tau),
                 true_time_gps_s: self.start_gps_s + tau,

@@ -281,14 +281,15 @@ impl World {
     pub fn cast(&self, ray: &Ray, max_distance_m: f64) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         for (i, s) in self.surfaces.iter().enumerate() {
-            if let Some(t) = s.shape.intersect(ray) {
-                if t <= max_distance_m && best.is_none_or(|b| t < b.distance_m) {
-                    best = Some(Hit {
-                        distance_m: t,
-                        surface: i as u32,
-                        reflectivity: s.reflectivity,
-                    });
-                }
+            if let Some(t) = s.shape.intersect(ray)
+                && t <= max_distance_m
+                && best.is_none_or(|b| t < b.distance_m)
+            {
+                best = Some(Hit {
+                    distance_m: t,
+                    surface: i as u32,
+                    reflectivity: s.reflectivity,
+                });
             }
         }
         best

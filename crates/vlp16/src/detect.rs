@@ -105,10 +105,12 @@ pub fn detect_model(packets: &[&DataPacket]) -> Option<ModelEvidence> {
     let mut steps: Vec<f64> = packets
         .iter()
         .flat_map(|p| {
-            (0..(12 / stride - 1)).map(move |k| {
+            (0..(12 / stride - 1)).filter_map(move |k| {
                 let a = p.blocks[k * stride].azimuth_cdeg();
                 let b = p.blocks[(k + 1) * stride].azimuth_cdeg();
-                f64::from((u32::from(b) + 36_000 - u32::from(a)) % 36_000)
+                // Corrupt azimuths (beyond a full turn) say nothing of the rotation.
+                (a <= 36_000 && b <= 36_000)
+                    .then(|| f64::from((u32::from(b) + 36_000 - u32::from(a)) % 36_000))
             })
         })
         .collect();
