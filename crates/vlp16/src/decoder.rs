@@ -94,6 +94,15 @@ impl DecodeCounts {
     }
 }
 
+/// One firing's beam direction and time, shared by its returns.
+struct Firing<'a> {
+    laser: &'a LaserTerms,
+    cos_a: f64,
+    sin_a: f64,
+    time_s: f64,
+    azimuth_deg: f32,
+}
+
 #[derive(Debug, Clone, Copy)]
 struct LaserTerms {
     cos_elevation: f64,
@@ -141,8 +150,8 @@ pub struct Decoder {
     lasers: Vec<LaserTerms>,
     /// Per channel: laser index.
     channel_laser: [usize; CHANNELS_PER_BLOCK],
-    /// Per channel: firing offset from its block's first firing, µs.
-    channel_offset_us: [f64; CHANNELS_PER_BLOCK],
+    /// Per channel: firing offset from its block's first firing, seconds.
+    channel_offset_s: [f64; CHANNELS_PER_BLOCK],
     /// Per channel: that offset as a fraction of the block period.
     channel_fraction: [f64; CHANNELS_PER_BLOCK],
     block_period_us: f64,
@@ -186,12 +195,12 @@ impl Decoder {
             .collect();
         let block_period_us = timing.block_period_us();
         let mut channel_laser = [0; CHANNELS_PER_BLOCK];
-        let mut channel_offset_us = [0.0; CHANNELS_PER_BLOCK];
+        let mut channel_offset_s = [0.0; CHANNELS_PER_BLOCK];
         let mut channel_fraction = [0.0; CHANNELS_PER_BLOCK];
         for ch in 0..CHANNELS_PER_BLOCK {
             channel_laser[ch] = timing.laser_of_channel(ch);
-            channel_offset_us[ch] = timing.channel_offset_us(ch);
-            channel_fraction[ch] = channel_offset_us[ch] / block_period_us;
+            channel_offset_s[ch] = timing.channel_offset_us(ch) * 1e-6;
+            channel_fraction[ch] = timing.channel_offset_us(ch) / block_period_us;
         }
         Ok(Decoder {
             model,
@@ -199,7 +208,7 @@ impl Decoder {
             config,
             lasers,
             channel_laser,
-            channel_offset_us,
+            channel_offset_s,
             channel_fraction,
             block_period_us,
         })
@@ -377,9 +386,9 @@ impl Decoder {
         }
 
         let packet_time_s = time_base_s + f64::from(packet.timestamp_us()) * 1e-6;
-        let resolution = self.calibration.distance_resolution_m;
         out.reserve(azimuth_blocks * CHANNELS_PER_BLOCK * stride);
 
+        let returns = self.config.returns;
         for k in 0..azimuth_blocks {
             let block_azimuth = if rotation.gap {
                 unwrapped_this[k]
@@ -387,106 +396,116 @@ impl Decoder {
                 rotation.at(k as f64)
             };
             let (sin_block, cos_block) = (block_azimuth * CDEG_TO_RAD).sin_cos();
+            let block_azimuth_deg = (block_azimuth * 0.01).rem_euclid(360.0);
             let block_time_s = packet_time_s + (k as f64 * self.block_period_us) * 1e-6;
             let first = &packet.blocks[k * stride];
-            let second = if dual {
-                Some(&packet.blocks[k * stride + 1])
-            } else {
-                None
-            };
+            let second = &packet.blocks[(k * stride + 1).min(BLOCKS_PER_PACKET - 1)];
             for ch in 0..CHANNELS_PER_BLOCK {
-                let laser_index = self.channel_laser[ch];
-                let laser = &self.lasers[laser_index];
-                let cos_a = cos_block * channel_cos[ch] - sin_block * channel_sin[ch];
-                let sin_a = sin_block * channel_cos[ch] + cos_block * channel_sin[ch];
-                let mut azimuth_deg = ((block_azimuth + channel_turn_cdeg[ch]) * 0.01) % 360.0;
-                if azimuth_deg < 0.0 {
-                    azimuth_deg += 360.0;
+                let laser = &self.lasers[self.channel_laser[ch]];
+                let mut azimuth_deg = block_azimuth_deg + channel_turn_cdeg[ch] * 0.01;
+                if azimuth_deg >= 360.0 {
+                    azimuth_deg -= 360.0;
                 }
-                let time_s = block_time_s + self.channel_offset_us[ch] * 1e-6;
-                let emit = |raw: u16,
-                            reflectivity: u8,
-                            return_number: u8,
-                            number_of_returns: u8,
-                            out: &mut PointBatch,
-                            counts: &mut DecodeCounts| {
-                    let range = f64::from(raw) * resolution + laser.distance_offset_m;
-                    if range < self.config.min_range_m || range > self.config.max_range_m {
-                        counts.out_of_range += 1;
-                        return;
-                    }
-                    let xy =
-                        range * laser.cos_elevation - laser.vertical_offset_m * laser.sin_elevation;
-                    let z =
-                        range * laser.sin_elevation + laser.vertical_offset_m * laser.cos_elevation;
-                    let ho = laser.horizontal_offset_m;
-                    out.push(SensorPoint {
-                        x: (xy * cos_a + ho * sin_a) as f32,
-                        y: (-xy * sin_a + ho * cos_a) as f32,
-                        z: z as f32,
-                        time_s,
-                        intensity: reflectivity,
-                        ring: laser.ring,
-                        azimuth_deg: azimuth_deg as f32,
-                        range_m: range as f32,
-                        return_number,
-                        number_of_returns,
-                    });
-                    counts.points += 1;
+                let firing = Firing {
+                    laser,
+                    cos_a: cos_block * channel_cos[ch] - sin_block * channel_sin[ch],
+                    sin_a: sin_block * channel_cos[ch] + cos_block * channel_sin[ch],
+                    time_s: block_time_s + self.channel_offset_s[ch],
+                    azimuth_deg: azimuth_deg as f32,
                 };
                 let a = first.channels[ch];
-                match second {
-                    None => {
-                        let raw = a.distance.get();
-                        if raw == 0 {
-                            counts.zero_distance += 1;
-                        } else {
-                            emit(raw, a.reflectivity, 1, 1, out, &mut counts);
-                        }
+                if !dual {
+                    let raw = a.distance.get();
+                    if raw == 0 {
+                        counts.zero_distance += 1;
+                    } else {
+                        self.emit(&firing, raw, a.reflectivity, 1, 1, out, &mut counts);
                     }
-                    Some(second) => {
-                        // First block of a pair: last return; second: strongest
-                        // (or second-strongest when the strongest is the last).
-                        let (d_last, i_last) = (a.distance.get(), a.reflectivity);
-                        let b = second.channels[ch];
-                        let (d_strong, i_strong) = (b.distance.get(), b.reflectivity);
-                        counts.zero_distance += u64::from(d_last == 0) + u64::from(d_strong == 0);
-                        if d_last != 0 && (d_last, i_last) == (d_strong, i_strong) {
-                            // One echo reported twice: one point.
-                            counts.merged_duplicates += 1;
-                            emit(d_last, i_last, 1, 1, out, &mut counts);
-                            continue;
-                        }
-                        let both = d_last != 0 && d_strong != 0;
-                        let n = if both { 2 } else { 1 };
-                        // Return numbers by range, nearer = 1 (ties: strongest first).
-                        let last_number = if both && d_last >= d_strong { 2 } else { 1 };
-                        let strong_number = if both && d_last >= d_strong {
-                            1
-                        } else if both {
-                            2
-                        } else {
-                            1
-                        };
-                        if d_last != 0 {
-                            if self.config.returns != ReturnSelection::Strongest {
-                                emit(d_last, i_last, last_number, n, out, &mut counts);
-                            } else {
-                                counts.unselected += 1;
-                            }
-                        }
-                        if d_strong != 0 {
-                            if self.config.returns != ReturnSelection::Last {
-                                emit(d_strong, i_strong, strong_number, n, out, &mut counts);
-                            } else {
-                                counts.unselected += 1;
-                            }
-                        }
+                    continue;
+                }
+                // First block of a pair: last return; second: strongest
+                // (or second-strongest when the strongest is the last).
+                let (d_last, i_last) = (a.distance.get(), a.reflectivity);
+                let b = second.channels[ch];
+                let (d_strong, i_strong) = (b.distance.get(), b.reflectivity);
+                counts.zero_distance += u64::from(d_last == 0) + u64::from(d_strong == 0);
+                if d_last != 0 && (d_last, i_last) == (d_strong, i_strong) {
+                    // One echo reported twice: one point.
+                    counts.merged_duplicates += 1;
+                    self.emit(&firing, d_last, i_last, 1, 1, out, &mut counts);
+                    continue;
+                }
+                let both = d_last != 0 && d_strong != 0;
+                let n = if both { 2 } else { 1 };
+                // Return numbers by range, nearer = 1 (ties: strongest first).
+                let (last_number, strong_number) = match (both, d_last >= d_strong) {
+                    (true, true) => (2, 1),
+                    (true, false) => (1, 2),
+                    (false, _) => (1, 1),
+                };
+                if d_last != 0 {
+                    if returns != ReturnSelection::Strongest {
+                        self.emit(&firing, d_last, i_last, last_number, n, out, &mut counts);
+                    } else {
+                        counts.unselected += 1;
+                    }
+                }
+                if d_strong != 0 {
+                    if returns != ReturnSelection::Last {
+                        self.emit(
+                            &firing,
+                            d_strong,
+                            i_strong,
+                            strong_number,
+                            n,
+                            out,
+                            &mut counts,
+                        );
+                    } else {
+                        counts.unselected += 1;
                     }
                 }
             }
         }
         Ok(counts)
+    }
+
+    /// Appends one return of a firing, unless its range is outside the limits.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn emit(
+        &self,
+        firing: &Firing<'_>,
+        raw: u16,
+        reflectivity: u8,
+        return_number: u8,
+        number_of_returns: u8,
+        out: &mut PointBatch,
+        counts: &mut DecodeCounts,
+    ) {
+        let laser = firing.laser;
+        let range =
+            f64::from(raw) * self.calibration.distance_resolution_m + laser.distance_offset_m;
+        if range < self.config.min_range_m || range > self.config.max_range_m {
+            counts.out_of_range += 1;
+            return;
+        }
+        let xy = range * laser.cos_elevation - laser.vertical_offset_m * laser.sin_elevation;
+        let z = range * laser.sin_elevation + laser.vertical_offset_m * laser.cos_elevation;
+        let ho = laser.horizontal_offset_m;
+        out.push(SensorPoint {
+            x: (xy * firing.cos_a + ho * firing.sin_a) as f32,
+            y: (-xy * firing.sin_a + ho * firing.cos_a) as f32,
+            z: z as f32,
+            time_s: firing.time_s,
+            intensity: reflectivity,
+            ring: laser.ring,
+            azimuth_deg: firing.azimuth_deg,
+            range_m: range as f32,
+            return_number,
+            number_of_returns,
+        });
+        counts.points += 1;
     }
 
     /// The time from `packet` to `next`, µs, if `next` follows closely
@@ -544,11 +563,16 @@ fn fit_rotation(positions: &[f64], azimuths: &[f64]) -> Rotation {
     let mut sorted = [0.0f64; MAX_FIT_POINTS];
     let sorted = &mut sorted[..n - 1];
     sorted.copy_from_slice(steps);
-    sorted.sort_by(f64::total_cmp);
-    let median = if sorted.len() % 2 == 1 {
-        sorted[sorted.len() / 2]
+    let len = sorted.len();
+    let mid = len / 2;
+    let (below, upper, _) = sorted.select_nth_unstable_by(mid, f64::total_cmp);
+    let upper = *upper;
+    let median = if len % 2 == 1 {
+        upper
     } else {
-        0.5 * (sorted[sorted.len() / 2 - 1] + sorted[sorted.len() / 2])
+        // The lower middle is the largest of the elements below.
+        let lower = below.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        0.5 * (lower + upper)
     };
     let tolerance = (0.25 * median).max(3.0);
     let (mut sum, mut count) = (0.0, 0usize);
