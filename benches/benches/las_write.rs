@@ -6,6 +6,7 @@
 //!
 //! Run: `cargo bench -p lidar-georef-benches --bench las_write`
 use std::hint::black_box;
+use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use georef::las_output::{CloudOptions, CloudPoints, CloudWriter};
@@ -65,7 +66,13 @@ fn sweep() -> Vec<CloudPoints> {
 
 fn write_cloud(c: &mut Criterion) {
     let slabs = sweep();
-    let dir = tempfile::tempdir().expect("temporary directory");
+    // The writer's own cost (tmpfs: no disk under it, when the machine has
+    // one) and the cost with the file on the temporary directory's disk.
+    let shm = Path::new("/dev/shm");
+    let memory = shm
+        .is_dir()
+        .then(|| tempfile::tempdir_in(shm).expect("tmpfs directory"));
+    let disk = tempfile::tempdir().expect("temporary directory");
     let options = CloudOptions {
         offset: [500_000.0, 5_500_000.0, 250.0],
         wkt: Some("LOCAL_CS[\"bench\"]".into()),
@@ -74,17 +81,22 @@ fn write_cloud(c: &mut Criterion) {
     let mut group = c.benchmark_group("las_write");
     group.throughput(Throughput::Elements(POINTS as u64));
     group.sample_size(10);
-    for name in ["cloud.las", "cloud.laz"] {
-        let path = dir.path().join(name);
-        group.bench_function(name, |b| {
-            b.iter(|| {
-                let mut writer = CloudWriter::create(&path, options.clone()).expect("create");
-                for slab in &slabs {
-                    writer.write(black_box(slab)).expect("write");
-                }
-                black_box(writer.finish().expect("finish"))
-            })
-        });
+    let places = [("tmpfs", memory.as_ref().map(|d| d.path())), ("disk", Some(disk.path()))];
+    for (place, dir) in places {
+        let Some(dir) = dir else { continue };
+        for name in ["cloud.las", "cloud.laz"] {
+            let path = dir.join(name);
+            group.bench_function(format!("{place}/{name}"), |b| {
+                b.iter(|| {
+                    let mut writer =
+                        CloudWriter::create(&path, options.clone()).expect("create");
+                    for slab in &slabs {
+                        writer.write(black_box(slab)).expect("write");
+                    }
+                    black_box(writer.finish().expect("finish"))
+                })
+            });
+        }
     }
     group.finish();
 }

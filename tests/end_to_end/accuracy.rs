@@ -19,7 +19,7 @@ struct Accuracy {
     rms_to_surface_mm: f64,
 }
 
-fn measure(dir: &std::path::Path, cloud: &std::path::Path) -> Accuracy {
+fn measure(dir: &std::path::Path, cloud: &std::path::Path, time_tolerance_s: f64) -> Accuracy {
     let truth = TruthPoint::read_all(&std::fs::read(dir.join("truth_points.bin")).unwrap());
     let rings = vlp16::Calibration::builtin(vlp16::Model::Vlp16).rings;
     // Firings by laser ring and 10 µs bin: decoded times follow the packets'
@@ -38,11 +38,11 @@ fn measure(dir: &std::path::Path, cloud: &std::path::Path) -> Accuracy {
     }
     let find = |ring: u16, t: f64| -> Option<Vector3<f64>> {
         let bin = (t * 1e5).floor() as i64;
-        (bin - 1..=bin + 1)
+        (bin - 3..=bin + 3)
             .filter_map(|b| by_firing.get(&(ring, b)))
             .flatten()
             .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
-            .filter(|c| (c.0 - t).abs() < 2e-6)
+            .filter(|c| (c.0 - t).abs() < time_tolerance_s)
             .map(|c| c.1)
     };
     let world = Scene::load(dir.join("scene.toml"))
@@ -121,7 +121,7 @@ fn noise_free_figure_eight_georeferences_to_the_format_floor() {
         // trajectory (its first and last fix bound it).
         assert_eq!(s["dropped"]["no_pose_gap"], 0);
         assert_eq!(s["dropped"]["no_pose_fix"], 0);
-        let a = measure(sim, &out);
+        let a = measure(sim, &out, 2e-6);
         println!(
             "{name}: {} points, RMS to truth {:.3} mm (max {:.3}), RMS to surface {:.3} mm",
             a.points, a.rms_to_truth_mm, a.max_to_truth_mm, a.rms_to_surface_mm
@@ -137,5 +137,111 @@ fn noise_free_figure_eight_georeferences_to_the_format_floor() {
             "{name}: RMS {} mm",
             a.rms_to_surface_mm
         );
+    }
+}
+
+#[test]
+fn free_running_clocks_are_recovered_by_host_clock_synchronisation() {
+    // LiDAR +0.25 s / +30 ppm, IMU −0.7 s / −20 ppm, GNSS +0.13 s / +10 ppm,
+    // each received with its own latency and jitter: only the host receive
+    // times of the session tie them together.
+    let dir = temp_dir();
+    let sim = dir.path();
+    let scene = fixture("scenes/rover_figure8_host_clocks.toml");
+    json_stdout(&run(&[
+        "simulate",
+        scene.to_str().unwrap(),
+        "-o",
+        sim.to_str().unwrap(),
+        "--json",
+    ]));
+    let rig = sim.join("rig.toml");
+    assert!(
+        std::fs::read_to_string(&rig)
+            .unwrap()
+            .contains("lidar = \"host\"")
+    );
+    let out = sim.join("host.las");
+    let session = sim.join("session.mcap");
+    let s = json_stdout(&run(&[
+        "convert",
+        "--rig",
+        rig.to_str().unwrap(),
+        "--session",
+        session.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(s["time"]["lidar_hour_from"], "host-clock");
+    let clocks = s["time"]["host_clock_sync"].as_array().unwrap();
+    assert_eq!(clocks.len(), 3, "{s}");
+    let lidar = &clocks[0];
+    // The LiDAR counts 0.25 s ahead of GPS (UTC + 18 s on its hour): host − sensor = −0.25 s.
+    assert!(
+        (lidar["skew_ppm"].as_f64().unwrap() + 30.0).abs() < 5.0,
+        "{lidar}"
+    );
+    // Host-synchronised times differ from the true ones by the sync error
+    // (tens of µs at most); one laser fires every 55.3 µs.
+    // `sync` reports the same estimates on its own.
+    let report = json_stdout(&run(&["sync", session.to_str().unwrap(), "--json"]));
+    let streams = report["streams"].as_array().unwrap();
+    let names: Vec<&str> = streams
+        .iter()
+        .map(|c| c["stream"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["lidar", "imu", "gnss"]);
+    assert_eq!(streams[0]["skew_ppm"], lidar["skew_ppm"]);
+    assert!(
+        (streams[1]["skew_ppm"].as_f64().unwrap() - 20.0).abs() < 10.0,
+        "{report}"
+    );
+    let a = measure(sim, &out, 25e-6);
+    println!(
+        "host clocks: {} points, RMS to truth {:.3} mm (max {:.3}), RMS to surface {:.3} mm",
+        a.points, a.rms_to_truth_mm, a.max_to_truth_mm, a.rms_to_surface_mm
+    );
+    assert!(a.points > 250_000);
+    assert!(a.rms_to_truth_mm <= 3.0, "RMS {} mm", a.rms_to_truth_mm);
+    // The same session read as if the clocks were GPS time lands far off.
+    let gps_rig = sim.join("rig-gps.toml");
+    let text = std::fs::read_to_string(&rig)
+        .unwrap()
+        .replace("\"host\"", "\"gps\"");
+    std::fs::write(&gps_rig, text).unwrap();
+    let wrong = sim.join("gps.las");
+    let r = run(&[
+        "convert",
+        "--rig",
+        gps_rig.to_str().unwrap(),
+        "--session",
+        session.to_str().unwrap(),
+        "-o",
+        wrong.to_str().unwrap(),
+        "--json",
+    ]);
+    if r.status.success() && wrong.exists() {
+        let (_, points) = read_cloud(&wrong);
+        let world = Scene::load(sim.join("scene.toml"))
+            .unwrap()
+            .world()
+            .unwrap();
+        let rms = (points
+            .iter()
+            .map(|p| {
+                world
+                    .distance_to_nearest(&Vector3::new(p.x, p.y, p.z))
+                    .powi(2)
+            })
+            .sum::<f64>()
+            / points.len().max(1) as f64)
+            .sqrt();
+        println!(
+            "same session on GPS clocks: {} points, RMS to surface {:.1} mm",
+            points.len(),
+            rms * 1e3
+        );
+        assert!(points.is_empty() || rms > 10.0 * a.rms_to_surface_mm.max(0.1) * 1e-3);
     }
 }

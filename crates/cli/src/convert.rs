@@ -103,7 +103,7 @@ fn gnss_format(f: GnssFormat) -> Option<Format> {
     }
 }
 
-fn read_navigation_file(
+pub(crate) fn read_navigation_file(
     path: &Path,
     format: Option<Format>,
     sbet_week: Option<u32>,
@@ -255,7 +255,12 @@ fn summary_json(
             "bad_packets": s.bad_packets,
         },
         "time": {
-            "lidar_hour_from": match s.hour_source { HourSource::Gprmc => "gprmc", HourSource::Trajectory => "trajectory" },
+            "lidar_hour_from": match s.hour_source {
+                HourSource::Gprmc => "gprmc",
+                HourSource::Trajectory => "trajectory",
+                HourSource::HostClock => "host-clock",
+            },
+            "host_clock_sync": s.clocks.iter().map(crate::sync::clock_json).collect::<Vec<_>>(),
             "lidar_hour_start_unix_s": s.hour_start_unix,
             "leap_seconds": s.leap_seconds,
             "points_gps_s": s.time_span_s.map(|(a, b)| json!([a, b])),
@@ -306,9 +311,13 @@ fn print_summary(args: &ConvertArgs, s: &ConvertSummary, nav: &Navigation, elaps
             match s.hour_source {
                 HourSource::Gprmc => "$GPRMC",
                 HourSource::Trajectory => "the trajectory",
+                HourSource::HostClock => "the host clock",
             },
             s.leap_seconds
         );
+    }
+    for c in &s.clocks {
+        println!("  {}", crate::sync::clock_line(c));
     }
     if let Some(rows) = s.trajectory_rows {
         println!("  trajectory csv {rows} rows");

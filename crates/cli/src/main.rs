@@ -8,6 +8,7 @@ mod info;
 mod input;
 mod progress;
 mod simulate;
+mod sync;
 
 use std::process::ExitCode;
 
@@ -29,6 +30,8 @@ enum Command {
     Info(info::InfoArgs),
     /// The whole georeferencing pipeline: LiDAR + IMU + GNSS → a cloud in a world frame.
     Convert(convert::ConvertArgs),
+    /// Estimate and report each stream's clock offset, skew and latency against the host clock.
+    Sync(sync::SyncArgs),
     /// Synthetic sensor logs with ground truth, for tests and accuracy studies.
     Simulate(simulate::SimulateArgs),
 }
@@ -50,6 +53,7 @@ fn main() -> ExitCode {
         Command::Decode(args) => decode::run(args),
         Command::Info(args) => info::run(args),
         Command::Convert(args) => convert::run(args),
+        Command::Sync(args) => sync::run(args),
         Command::Simulate(args) => simulate::run(args),
     };
     match result {

@@ -21,12 +21,17 @@ use nalgebra::{Rotation3, Vector3};
 use vlp16::{Calibration, DecodeCounts, Decoder, DecoderConfig, Model, PointBatch};
 
 use crate::capture_scan::CaptureScan;
+use crate::clock_sync::SyncConfig;
 use crate::error::{Error, Result};
 use crate::geodesy::{Geodetic, LocalTangentPlane, UtmZone, ZoneRule};
 use crate::las_output::{AZIMUTH, CloudOptions, CloudPoints, CloudSummary, LasTime, RANGE, RING};
 use crate::navigation::Navigation;
-use crate::pipeline::{self, PointStage, StageDrops};
+use crate::pipeline::{self, PacketClock, PointStage, StageDrops};
 use crate::rig::{ClockSource, LidarModel, OutputCrs, Rig};
+use crate::time_sync::{
+    MappedPacketClock, StreamClock, attitude_clock, fix_clock, lidar_clock, retime_attitudes,
+    retime_fixes,
+};
 use crate::trajectory::{
     NoPose, OrientationInterp, PoseTrack, PositionInterp, TrackConfig, TrackStats,
 };
@@ -61,6 +66,8 @@ pub enum HourSource {
     Gprmc,
     /// The trajectory's GPS time (no $GPRMC): the hour that puts the packets inside it.
     Trajectory,
+    /// The LiDAR clock synchronised to the host receive times (`host` mode).
+    HostClock,
 }
 
 /// What `convert` did.
@@ -100,6 +107,8 @@ pub struct ConvertSummary {
     pub trajectory_rows: Option<usize>,
     /// Damage at the end of the capture, if any.
     pub container_error: Option<String>,
+    /// The streams synchronised to the host clock (`host` mode), if any.
+    pub clocks: Vec<StreamClock>,
 }
 
 /// The output coordinate frame of the points.
@@ -304,21 +313,32 @@ pub fn convert(
     trajectory_out: Option<&Path>,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<ConvertSummary> {
-    if rig.time.lidar == ClockSource::Host
-        || rig.time.imu == ClockSource::Host
-        || rig.time.gnss == ClockSource::Host
-    {
-        return Err(Error::RigValue {
-            key: "time".into(),
-            message:
-                "host-clock synchronisation is not available in convert yet; use \"gps\" clocks"
-                    .into(),
-        });
+    let leap = rig.time.leap_seconds;
+    let sync = SyncConfig::default();
+    let mut clocks = Vec::new();
+    // Attitude and position times: the devices' GPS time, or their own
+    // clocks synchronised to the host receive times; then the fixed offset.
+    let mut attitudes = navigation.attitudes.clone();
+    let mut positions = navigation.positions.clone();
+    if rig.time.imu == ClockSource::Host {
+        let clock = attitude_clock(&attitudes, sync)?;
+        retime_attitudes(&mut attitudes, &clock, leap);
+        clocks.push(clock);
+    }
+    if rig.time.gnss == ClockSource::Host {
+        let clock = fix_clock(&positions, sync)?;
+        retime_fixes(&mut positions, &clock, leap);
+        clocks.push(clock);
+    }
+    if rig.time.imu_offset_s != 0.0 {
+        for a in &mut attitudes {
+            a.time.seconds += rig.time.imu_offset_s;
+        }
     }
     let origin = enu_origin(rig, navigation)?;
     let mut config = TrackConfig::from_rig(rig, origin)?;
     config.position_interp = options.position;
-    let track = PoseTrack::new(&config, &navigation.attitudes, &navigation.positions)?;
+    let track = PoseTrack::new(&config, &attitudes, &positions)?;
 
     let model = options
         .model
@@ -335,21 +355,35 @@ pub fn convert(
         None => Decoder::new(model, decoder_config),
     };
 
-    let leap = rig.time.leap_seconds;
-    let (hour_source, hour_start_unix) = match scan.hour {
-        Some(h) => (HourSource::Gprmc, h.first_packet_hour_unix),
-        None => {
-            let span = scan
-                .sensor_span_s
-                .ok_or_else(|| Error::NoData("no data packets".into()))?;
-            (
-                HourSource::Trajectory,
-                hour_from_trajectory(span, (track.start_s(), track.end_s()), leap),
-            )
-        }
+    let (hour_source, hour_start_unix, packet_clock) = if rig.time.lidar == ClockSource::Host {
+        let clock = lidar_clock(lidar, options.input, model, sync)?;
+        let mapped = MappedPacketClock::new(clock.clone(), leap, rig.time.lidar_offset_s);
+        let first_host = clock
+            .report
+            .segments
+            .first()
+            .map(|s| s.mapping.to_host(s.sensor_start_s))
+            .unwrap_or(0.0);
+        clocks.insert(0, clock);
+        let hour = (first_host / 3600.0).floor() * 3600.0;
+        (HourSource::HostClock, hour, PacketClock::Mapped(mapped))
+    } else {
+        let (source, hour) = match scan.hour {
+            Some(h) => (HourSource::Gprmc, h.first_packet_hour_unix),
+            None => {
+                let span = scan
+                    .sensor_span_s
+                    .ok_or_else(|| Error::NoData("no data packets".into()))?;
+                let track_span = (track.start_s(), track.end_s());
+                (
+                    HourSource::Trajectory,
+                    hour_from_trajectory(span, track_span, leap),
+                )
+            }
+        };
+        let first_hour_s = sensors::time::gps_from_unix(hour, leap) + rig.time.lidar_offset_s;
+        (source, hour, PacketClock::Hour(first_hour_s))
     };
-    let first_hour_s =
-        sensors::time::gps_from_unix(hour_start_unix, leap) + rig.time.lidar_offset_s;
 
     let frame = OutputFrame::new(rig.output.crs, LocalTangentPlane::new(origin))?;
     let cloud_options = CloudOptions {
@@ -372,7 +406,7 @@ pub fn convert(
         lidar,
         options.input,
         &decoder,
-        first_hour_s,
+        packet_clock,
         &stage,
         cloud_options,
         output,
@@ -401,6 +435,7 @@ pub fn convert(
         cloud: result.cloud,
         trajectory_rows,
         container_error: result.container_error,
+        clocks,
     })
 }
 

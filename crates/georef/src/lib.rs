@@ -12,6 +12,7 @@ pub mod navigation;
 pub mod pipeline;
 pub mod rig;
 pub mod sensor_cloud;
+pub mod time_sync;
 pub mod trajectory;
 pub mod velodyne_input;
 

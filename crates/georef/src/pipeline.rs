@@ -18,6 +18,7 @@ use vlp16::{DataPacket, DecodeCounts, Decoder, PointBatch};
 
 use crate::error::{Error, Result};
 use crate::las_output::{CloudOptions, CloudPoints, CloudSummary, CloudWriter};
+use crate::time_sync::MappedPacketClock;
 use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
 
 /// Packets decoded per parallel task.
@@ -94,18 +95,26 @@ impl PacketArena {
     }
 }
 
-/// Runs the pipeline over the data packets of `bytes` into a cloud at `output`.
-///
-/// `first_hour_s` is the start of the first packet's hour on the pipeline's
-/// time scale (e.g. GPS seconds, or 0 for seconds past the hour); the hour
-/// advances at each top-of-hour wrap of the packet counters. `progress` is
-/// told the byte offset reached after each chunk.
+/// How the packets' µs-past-the-hour counters become the pipeline's time.
+#[derive(Debug, Clone)]
+pub enum PacketClock {
+    /// The start of the first packet's hour on the pipeline's time scale
+    /// (GPS seconds, or 0 for seconds past the hour); the hour advances at
+    /// each top-of-hour wrap of the counters.
+    Hour(f64),
+    /// The LiDAR clock synchronised to the host clock (`host` mode).
+    Mapped(MappedPacketClock),
+}
+
+/// Runs the pipeline over the data packets of `bytes` into a cloud at
+/// `output`, timing packets by `clock`. `progress` is told the byte offset
+/// reached after each chunk.
 #[allow(clippy::too_many_arguments)]
 pub fn run(
     bytes: &[u8],
     input: InputOptions,
     decoder: &Decoder,
-    first_hour_s: f64,
+    clock: PacketClock,
     stage: &dyn PointStage,
     cloud_options: CloudOptions,
     output: &Path,
@@ -143,7 +152,11 @@ pub fn run(
         })
     };
     let outcome = (|| -> Result<Option<String>> {
-        let mut tracker = vlp16::clock::HourTracker::new(first_hour_s);
+        let mut clock = clock;
+        let mut tracker = vlp16::clock::HourTracker::new(match &clock {
+            PacketClock::Hour(first_hour_s) => *first_hour_s,
+            PacketClock::Mapped(_) => 0.0,
+        });
         let mut pending = PacketArena::default();
         let mut first_undecoded = 0usize;
         let walk = for_each_payload(bytes, input, |payload| {
@@ -162,7 +175,10 @@ pub fn run(
                     return Ok(());
                 }
             };
-            let hour_base_s = tracker.hour_of(packet.timestamp_us());
+            let hour_base_s = match &mut clock {
+                PacketClock::Hour(_) => tracker.hour_of(packet.timestamp_us()),
+                PacketClock::Mapped(m) => m.base_for(packet.timestamp_us()),
+            };
             pending.push(
                 payload.bytes,
                 PacketOrigin {

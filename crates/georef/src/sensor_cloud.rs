@@ -127,7 +127,7 @@ pub fn decode_to_cloud(
         bytes,
         options.input,
         &decoder,
-        first_hour_s,
+        pipeline::PacketClock::Hour(first_hour_s),
         &SensorFrame,
         cloud_options,
         output,

@@ -1,0 +1,160 @@
+//! `lidar-georef sync`: estimate and report each stream's clock against the
+//! host receive times (offset, skew, residual latency), without converting.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use georef::capture_scan::scan_capture;
+use georef::clock_sync::SyncConfig;
+use georef::time_sync::{StreamClock, attitude_clock, fix_clock, lidar_clock};
+use georef::velodyne_input::{Container, InputOptions};
+use serde_json::{Value, json};
+
+use crate::convert::read_navigation_file;
+use crate::input::InputBytes;
+
+#[derive(Debug, Args)]
+pub struct SyncArgs {
+    /// Captures and sessions with host receive times (pcap, pcapng, MCAP).
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Largest clock skew believed possible, parts per million.
+    #[arg(long, default_value_t = 100.0)]
+    pub max_skew_ppm: f64,
+    /// UDP destination port of Velodyne data packets.
+    #[arg(long, default_value_t = 2368)]
+    pub data_port: u16,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One stream's synchronisation as JSON.
+pub fn clock_json(c: &StreamClock) -> Value {
+    let segments: Vec<Value> = c
+        .report
+        .segments
+        .iter()
+        .map(|s| {
+            json!({
+                "first_sample": s.first_index,
+                "samples": s.samples,
+                "sensor_span_s": [s.sensor_start_s, s.sensor_end_s],
+                "offset_s": s.mapping.offset_s,
+                "skew_ppm": s.mapping.skew * 1e6,
+                "reference_sensor_s": s.mapping.reference_s,
+                "residual_latency_s": {
+                    "min": s.latency.min_s, "median": s.latency.median_s, "p95": s.latency.p95_s, "max": s.latency.max_s,
+                },
+            })
+        })
+        .collect();
+    let primary = c.report.primary();
+    json!({
+        "stream": c.stream,
+        "samples": c.report.samples,
+        "rejected": c.report.rejected,
+        "known_delay_s": c.known_delay_s,
+        "offset_s": primary.map(|s| s.mapping.offset_s),
+        "skew_ppm": primary.map(|s| s.mapping.skew * 1e6),
+        "residual_latency_median_s": primary.map(|s| s.latency.median_s),
+        "segments": segments,
+    })
+}
+
+/// One stream's synchronisation as a summary line.
+pub fn clock_line(c: &StreamClock) -> String {
+    match c.report.primary() {
+        Some(s) => format!(
+            "{:<5} host − sensor {:+.6} s, skew {:+.2} ppm, latency beyond the known {:.3} ms: median {:.3} ms, \
+             p95 {:.3} ms, max {:.3} ms ({} samples, {} segment{})",
+            c.stream,
+            s.mapping.offset_s,
+            s.mapping.skew * 1e6,
+            c.known_delay_s * 1e3,
+            s.latency.median_s * 1e3,
+            s.latency.p95_s * 1e3,
+            s.latency.max_s * 1e3,
+            c.report.samples,
+            c.report.segments.len(),
+            if c.report.segments.len() == 1 {
+                ""
+            } else {
+                "s"
+            }
+        ),
+        None => format!("{:<5} no samples", c.stream),
+    }
+}
+
+pub fn run(args: SyncArgs) -> Result<()> {
+    if !(args.max_skew_ppm.is_finite() && args.max_skew_ppm >= 0.0) {
+        bail!("--max-skew-ppm must be a number ≥ 0");
+    }
+    let config = SyncConfig {
+        max_skew: args.max_skew_ppm * 1e-6,
+        ..SyncConfig::default()
+    };
+    let mut reports = Vec::new();
+    for path in &args.inputs {
+        let input = InputBytes::open(path)?;
+        let bytes = input.bytes();
+        let mut clocks = Vec::new();
+        let container = Container::detect(bytes);
+        if container.is_some() {
+            let options = InputOptions {
+                data_port: args.data_port,
+                ..InputOptions::default()
+            };
+            let scan =
+                scan_capture(bytes, options).with_context(|| format!("{}", path.display()))?;
+            if let Some(model) = scan.model.as_ref().map(|m| m.model) {
+                clocks.push(
+                    lidar_clock(bytes, options, model, config)
+                        .with_context(|| format!("{}", path.display()))?,
+                );
+            }
+        }
+        if container == Some(Container::Mcap) {
+            let nav = read_navigation_file(path, Some(sensors::detect::Format::Mcap), None)?;
+            if !nav.attitudes.is_empty() {
+                clocks.push(
+                    attitude_clock(&nav.attitudes, config)
+                        .with_context(|| format!("{}", path.display()))?,
+                );
+            }
+            if !nav.positions.is_empty() {
+                clocks.push(
+                    fix_clock(&nav.positions, config)
+                        .with_context(|| format!("{}", path.display()))?,
+                );
+            }
+        }
+        if clocks.is_empty() {
+            bail!(
+                "{}: no stream with host receive times (sync needs a pcap/pcapng capture or an MCAP session)",
+                path.display()
+            );
+        }
+        if args.json {
+            reports.push(
+                json!({"file": path, "streams": clocks.iter().map(clock_json).collect::<Vec<_>>()}),
+            );
+        } else {
+            println!("{}", path.display());
+            for c in &clocks {
+                println!("  {}", clock_line(c));
+            }
+        }
+    }
+    if args.json {
+        let out = if reports.len() == 1 {
+            reports.remove(0)
+        } else {
+            Value::Array(reports)
+        };
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    }
+    Ok(())
+}
