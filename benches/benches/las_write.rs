@@ -81,15 +81,17 @@ fn write_cloud(c: &mut Criterion) {
     let mut group = c.benchmark_group("las_write");
     group.throughput(Throughput::Elements(POINTS as u64));
     group.sample_size(10);
-    let places = [("tmpfs", memory.as_ref().map(|d| d.path())), ("disk", Some(disk.path()))];
+    let places = [
+        ("tmpfs", memory.as_ref().map(|d| d.path())),
+        ("disk", Some(disk.path())),
+    ];
     for (place, dir) in places {
         let Some(dir) = dir else { continue };
         for name in ["cloud.las", "cloud.laz"] {
             let path = dir.join(name);
             group.bench_function(format!("{place}/{name}"), |b| {
                 b.iter(|| {
-                    let mut writer =
-                        CloudWriter::create(&path, options.clone()).expect("create");
+                    let mut writer = CloudWriter::create(&path, options.clone()).expect("create");
                     for slab in &slabs {
                         writer.write(black_box(slab)).expect("write");
                     }

@@ -153,6 +153,12 @@ pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> 
         container_error: None,
     };
     let mut tracker = HourTracker::new(0.0);
+    // Host receive times of the data packets of each counter hour (index =
+    // wraps so far), and the first valid $GPRMC (fix, counter, host time):
+    // the fix is placed in the data's hours after the walk, so position
+    // packets need not be interleaved with the data in time order.
+    let mut hour_host_ns: Vec<Option<(i64, i64)>> = Vec::new();
+    let mut first_fix: Option<(f64, u32, Option<i64>)> = None;
     let mut previous_t: Option<f64> = None;
     let mut data_index = 0u64;
     let mut nominal_period_us: Option<f64> = None;
@@ -180,6 +186,15 @@ pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> 
                     .count() as u64;
                 let us = packet.timestamp_us();
                 let t = tracker.hour_of(us) + f64::from(us) * 1e-6;
+                if let Some(host) = payload.host_time_ns {
+                    let k = (t / 3600.0).floor().max(0.0) as usize;
+                    if hour_host_ns.len() <= k {
+                        hour_host_ns.resize(k + 1, None);
+                    }
+                    let r = hour_host_ns[k].get_or_insert((host, host));
+                    r.0 = r.0.min(host);
+                    r.1 = r.1.max(host);
+                }
                 let span = scan.sensor_span_s.get_or_insert((t, t));
                 span.0 = span.0.min(t);
                 span.1 = span.1.max(t);
@@ -220,14 +235,8 @@ pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> 
                     NmeaTime::NoFix => scan.nmea_valid += 1,
                     NmeaTime::Fix(fix) => {
                         scan.nmea_valid += 1;
-                        if scan.hour.is_none() {
-                            let wraps = tracker.wraps();
-                            let hour = hour_start_unix(fix, packet.timestamp_us());
-                            scan.hour = Some(HourFix {
-                                first_packet_hour_unix: hour - 3600.0 * f64::from(wraps),
-                                wraps_before_fix: wraps,
-                                fix_unix: fix,
-                            });
+                        if first_fix.is_none() {
+                            first_fix = Some((fix, packet.timestamp_us(), payload.host_time_ns));
                         }
                     }
                     NmeaTime::Invalid => scan.nmea_invalid += 1,
@@ -248,11 +257,70 @@ pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> 
             scan.gaps = gaps_in(&views, period);
         }
     }
+    if let Some((fix, counter_us, host)) = first_fix {
+        let k = fix_hour_index(counter_us, host, &hour_host_ns, scan.sensor_span_s);
+        let hour = hour_start_unix(fix, counter_us);
+        scan.hour = Some(HourFix {
+            first_packet_hour_unix: hour - 3600.0 * f64::from(k),
+            wraps_before_fix: k,
+            fix_unix: fix,
+        });
+    }
     scan.counter_wraps = tracker.wraps();
     scan.container = walk.container;
     scan.counts = walk.counts;
     scan.container_error = walk.container_error;
     Ok(scan)
+}
+
+/// Which counter hour of the data packets (0 = the first packet's) a
+/// position packet belongs to: the hour that puts its counter inside the
+/// data's span (or nearest to it); when several do (a capture longer than an
+/// hour), the one whose data packets were received nearest in host time.
+fn fix_hour_index(
+    counter_us: u32,
+    host_ns: Option<i64>,
+    hour_host_ns: &[Option<(i64, i64)>],
+    span_s: Option<(f64, f64)>,
+) -> u32 {
+    let Some((first, last)) = span_s else {
+        return 0;
+    };
+    let c = f64::from(counter_us) * 1e-6;
+    let hours = ((last / 3600.0).floor().max(0.0) as u32).min(100_000);
+    let outside = |k: u32| {
+        let t = f64::from(k) * 3600.0 + c;
+        (first - t).max(t - last).max(0.0)
+    };
+    let inside: Vec<u32> = (0..=hours).filter(|&k| outside(k) == 0.0).collect();
+    if inside.len() > 1
+        && let Some(h) = host_ns
+    {
+        let host_distance = |k: u32| {
+            hour_host_ns
+                .get(k as usize)
+                .copied()
+                .flatten()
+                .map_or(i64::MAX, |(a, b)| {
+                    if h < a {
+                        a - h
+                    } else if h > b {
+                        h - b
+                    } else {
+                        0
+                    }
+                })
+        };
+        if let Some(&k) = inside.iter().min_by_key(|&&k| host_distance(k)) {
+            return k;
+        }
+    }
+    if let Some(&k) = inside.first() {
+        return k;
+    }
+    (0..=hours)
+        .min_by(|&a, &b| outside(a).total_cmp(&outside(b)))
+        .unwrap_or(0)
 }
 
 fn gaps_in(packets: &[&DataPacket], period_us: f64) -> Vec<PacketGap> {
@@ -276,4 +344,34 @@ fn gaps_in(packets: &[&DataPacket], period_us: f64) -> Vec<PacketGap> {
             })
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::fix_hour_index;
+
+    #[test]
+    fn regression_fix_after_the_top_of_hour_wrap_belongs_to_its_own_hour() {
+        // Data from 3582 s past the first hour to 42 s past the next; a
+        // position packet counting 3583 s is in the first hour, one counting
+        // 10 s in the second — wherever the packets sit in the file and
+        // whatever their host times say.
+        let span = Some((3582.0, 3642.0));
+        assert_eq!(fix_hour_index(3_583_000_000, Some(i64::MAX), &[], span), 0);
+        assert_eq!(fix_hour_index(10_000_000, None, &[], span), 1);
+        // Longer than an hour: the counter fits two hours; host time decides.
+        let hosts = [
+            Some((0, 3_600_000_000_000)),
+            Some((3_600_000_000_001, 7_200_000_000_000)),
+        ];
+        let long = Some((100.0, 7000.0));
+        assert_eq!(
+            fix_hour_index(2_000_000_000, Some(5_000_000_000_000), &hosts, long),
+            1
+        );
+        assert_eq!(
+            fix_hour_index(2_000_000_000, Some(1_000_000_000_000), &hosts, long),
+            0
+        );
+    }
 }

@@ -1,20 +1,27 @@
 //! LAS 1.4 / LAZ output: point format 6 with named extra bytes, one pass,
 //! written to a temporary file and renamed into place on success.
 //!
-//! Records are packed by hand into the spec's byte layout (point format 6,
-//! 30 bytes, then the extra bytes) in one reused buffer, and handed to the
-//! `las` crate in slabs; coordinates are validated against the scale and
-//! offset before anything is written, so the library never rejects a point.
+//! The `las` crate builds the header and its VLRs (extra bytes, WKT CRS,
+//! LASzip); the point records are packed here by hand into the spec's byte
+//! layout (point format 6, 30 bytes, then the extra bytes) and streamed
+//! straight to the file, with the header statistics (bounds, the 15 counts by
+//! return) gathered while packing. LAZ chunks (LASzip layered compression,
+//! 50 000 points each) are compressed on the rayon pool while the next slab
+//! is packed, and written in order. At [`CloudWriter::finish`] the header is
+//! rewritten in place with the final counts and bounds. Coordinates are
+//! validated against the scale and offset before any byte of a slab is
+//! written.
 
+use std::collections::VecDeque;
 use std::fs::File;
-use std::io::BufWriter;
-use std::mem::ManuallyDrop;
+use std::io::{Seek, SeekFrom, Write};
+use std::ops::Range;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, mpsc};
 
-use las::{
-    Builder, GpsTimeType, PointData, PointDataBuilder, Transform, Vector, Version, Vlr, Writer,
-    point::Format,
-};
+use las::{Builder, GpsTimeType, Transform, Vector, Version, Vlr, point::Format, raw};
+use laz::LazVlr;
+use laz::laszip::{ChunkTable, ChunkTableEntry};
 
 use crate::error::{Error, Result};
 
@@ -198,10 +205,65 @@ impl CloudPoints {
 pub struct CloudSummary {
     /// Points written.
     pub points: u64,
-    /// Minimum x y z, metres (NaN when empty).
+    /// Minimum x y z of the stored (scaled and rounded) coordinates, metres,
+    /// as written in the header (NaN when empty).
     pub min: [f64; 3],
-    /// Maximum x y z, metres.
+    /// Maximum x y z of the stored coordinates, metres.
     pub max: [f64; 3],
+}
+
+/// Points per LAZ chunk (the LASzip default): the unit of parallel
+/// compression and of random access in readers.
+pub const LAZ_CHUNK_POINTS: usize = 50_000;
+
+/// Packed bytes gathered before a LAS file is written to.
+const FLUSH_BYTES: usize = 4 << 20;
+
+/// Header statistics gathered while packing.
+#[derive(Debug, Clone, Copy)]
+struct CloudStats {
+    points: u64,
+    /// Points by return number 0..=15 (0 is not counted in the header).
+    by_return: [u64; 16],
+    /// Minimum stored integer x y z.
+    min: [i32; 3],
+    /// Maximum stored integer x y z.
+    max: [i32; 3],
+}
+
+impl Default for CloudStats {
+    fn default() -> Self {
+        CloudStats {
+            points: 0,
+            by_return: [0; 16],
+            min: [i32::MAX; 3],
+            max: [i32::MIN; 3],
+        }
+    }
+}
+
+/// Scale, offset and time shift of the packed records.
+#[derive(Debug, Clone, Copy)]
+struct Packing {
+    scale: [f64; 3],
+    offset: [f64; 3],
+    time_offset: f64,
+}
+
+/// A compressed LAZ job: the bytes of whole chunks, or what went wrong.
+type CompressedChunk = std::result::Result<Vec<u8>, String>;
+
+/// LAZ state: the LASzip VLR and the chunks being compressed.
+struct LazSink {
+    vlr: Arc<LazVlr>,
+    /// Bytes of one full chunk of records.
+    chunk_bytes: usize,
+    /// Jobs in submission order, each with its point count.
+    in_flight: VecDeque<(u64, mpsc::Receiver<CompressedChunk>)>,
+    /// Jobs allowed in flight before the writer waits for the oldest.
+    max_in_flight: usize,
+    /// Chunks written so far.
+    table: ChunkTable,
 }
 
 /// Writes one LAS or LAZ file (LAZ when the path ends in `.laz`).
@@ -226,28 +288,39 @@ pub struct CloudSummary {
 /// # std::fs::remove_dir_all(&dir).unwrap();
 /// ```
 pub struct CloudWriter {
-    writer: Option<ManuallyDrop<Writer<BufWriter<File>>>>,
-    data: PointData,
-    options: CloudOptions,
+    /// The temporary file; `None` once closed.
+    file: Option<File>,
+    /// The header as written at create, rewritten at finish.
+    header: raw::Header,
+    /// Extended VLRs (a WKT longer than a VLR holds), written after the points.
+    evlrs: Vec<raw::Vlr>,
+    packing: Packing,
     extra_len: usize,
+    /// Packed records not yet written (LAS) or not yet a full chunk (LAZ).
+    pending: Vec<u8>,
+    laz: Option<LazSink>,
+    stats: CloudStats,
+    /// Set when an I/O or compression error left the file unusable.
+    failed: bool,
+    /// Set once the file has been renamed into place.
+    finished: bool,
     temp: PathBuf,
     path: PathBuf,
-    written: u64,
-    min: [f64; 3],
-    max: [f64; 3],
 }
 
 impl std::fmt::Debug for CloudWriter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("CloudWriter")
             .field("path", &self.path)
-            .field("written", &self.written)
+            .field("written", &self.stats.points)
+            .field("compressed", &self.laz.is_some())
             .finish()
     }
 }
 
 impl CloudWriter {
-    /// Creates the temporary file beside `path` and writes the header.
+    /// Creates the temporary file beside `path` and writes the header and
+    /// VLRs (counts and bounds are filled in at [`CloudWriter::finish`]).
     pub fn create(path: &Path, options: CloudOptions) -> Result<CloudWriter> {
         let las_err = |source| Error::Las {
             path: path.to_owned(),
@@ -258,7 +331,10 @@ impl CloudWriter {
             .is_some_and(|e| e.eq_ignore_ascii_case("laz"));
         let extra_len: usize = options.extra.iter().map(|d| d.kind.size()).sum();
         let mut format = Format::new(6).map_err(las_err)?;
-        format.extra_bytes = extra_len as u16;
+        format.extra_bytes = u16::try_from(extra_len).map_err(|_| Error::RigValue {
+            key: "cloud extra bytes".into(),
+            message: format!("{extra_len} extra bytes per point do not fit a LAS record"),
+        })?;
         format.is_compressed = compress;
 
         let mut builder = Builder::from(Version::new(1, 4));
@@ -293,46 +369,96 @@ impl CloudWriter {
                 .set_wkt_crs(wkt.as_bytes().to_vec())
                 .map_err(las_err)?;
         }
+        let laz = if compress {
+            header.add_laz_vlr().map_err(las_err)?;
+            let vlr = header.laz_vlr().map_err(las_err)?;
+            let threads = rayon::current_num_threads().max(1);
+            Some(LazSink {
+                chunk_bytes: vlr.chunk_size() as usize * usize::from(format.len()),
+                vlr: Arc::new(vlr),
+                in_flight: VecDeque::new(),
+                max_in_flight: 2 * threads + 1,
+                table: ChunkTable::default(),
+            })
+        } else {
+            None
+        };
+        let evlrs = header
+            .evlrs()
+            .iter()
+            .map(|v| v.clone().into_raw(true))
+            .collect::<las::Result<Vec<_>>>()
+            .map_err(las_err)?;
+        let mut head_bytes = Vec::new();
+        header.write_to(&mut head_bytes).map_err(las_err)?;
+        let mut raw_header = header.into_raw().map_err(las_err)?;
+        if head_bytes.len() != raw_header.offset_to_point_data as usize {
+            return Err(Error::RigValue {
+                key: "cloud header".into(),
+                message: format!(
+                    "header and VLRs take {} bytes but the point data offset is {}",
+                    head_bytes.len(),
+                    raw_header.offset_to_point_data
+                ),
+            });
+        }
+        if laz.is_some() {
+            // Offset to the chunk table, fixed at finish.
+            head_bytes.extend_from_slice(&(-1i64).to_le_bytes());
+        }
+        raw_header.evlr = None;
 
         let file_name = path
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
         let temp = path.with_file_name(format!(".{file_name}.partial-{}", std::process::id()));
-        let file = File::create(&temp).map_err(|source| Error::Io {
+        let mut file = File::create(&temp).map_err(|source| Error::Io {
             path: temp.clone(),
             source,
         })?;
-        let data = PointDataBuilder::new().for_header(&header).build();
-        let writer = match Writer::new(BufWriter::with_capacity(1 << 20, file), header) {
-            Ok(w) => w,
-            Err(source) => {
-                let _ = std::fs::remove_file(&temp);
-                return Err(Error::Las {
-                    path: path.to_owned(),
-                    source,
-                });
-            }
-        };
+        if let Err(source) = file.write_all(&head_bytes) {
+            drop(file);
+            let _ = std::fs::remove_file(&temp);
+            return Err(Error::Io {
+                path: temp.clone(),
+                source,
+            });
+        }
+        let pending_capacity = laz
+            .as_ref()
+            .map_or(FLUSH_BYTES, |l| l.chunk_bytes)
+            .max(FLUSH_BYTES);
         Ok(CloudWriter {
-            writer: Some(ManuallyDrop::new(writer)),
-            data,
-            options,
+            file: Some(file),
+            header: raw_header,
+            evlrs,
+            packing: Packing {
+                scale: options.scale,
+                offset: options.offset,
+                time_offset: match options.time {
+                    LasTime::AdjustedStandardGps => 1.0e9,
+                    LasTime::WeekOrRelative => 0.0,
+                },
+            },
             extra_len,
+            pending: Vec::with_capacity(pending_capacity),
+            laz,
+            stats: CloudStats::default(),
+            failed: false,
+            finished: false,
             temp,
             path: path.to_owned(),
-            written: 0,
-            min: [f64::INFINITY; 3],
-            max: [f64::NEG_INFINITY; 3],
         })
     }
 
     /// Points written so far.
     pub fn points_written(&self) -> u64 {
-        self.written
+        self.stats.points
     }
 
-    /// Validates and writes a slab of points.
+    /// Validates and writes a slab of points: either every point of the slab
+    /// is written, or none is and the error names the first bad point.
     pub fn write(&mut self, points: &CloudPoints) -> Result<()> {
         let n = points.len();
         let columns_ok = [
@@ -349,7 +475,7 @@ impl CloudWriter {
         ]
         .iter()
         .all(|&len| len == n)
-            && points.extra.len() == n * self.extra_len;
+            && n.checked_mul(self.extra_len) == Some(points.extra.len());
         if !columns_ok {
             return Err(Error::RigValue {
                 key: "cloud columns".into(),
@@ -359,101 +485,404 @@ impl CloudWriter {
                 ),
             });
         }
+        self.check_usable()?;
         if n == 0 {
             return Ok(());
         }
-        // Validate every coordinate before the library sees any.
-        let mut scaled = [0i32; 3];
-        let record_len = FORMAT6_RECORD_LEN + self.extra_len;
-        let time_offset = match self.options.time {
-            LasTime::AdjustedStandardGps => 1.0e9,
-            LasTime::WeekOrRelative => 0.0,
+        let before = self.pending.len();
+        let mut stats = self.stats;
+        let packed = match self.extra_len {
+            0 => pack::<0>(points, 0, &self.packing, &mut self.pending, &mut stats),
+            10 => pack::<10>(points, 10, &self.packing, &mut self.pending, &mut stats),
+            len => pack::<DYNAMIC>(points, len, &self.packing, &mut self.pending, &mut stats),
         };
-        let bytes = self.data.resize_for(n);
-        for i in 0..n {
-            let coords = [points.x[i], points.y[i], points.z[i]];
-            for axis in 0..3 {
-                let units =
-                    ((coords[axis] - self.options.offset[axis]) / self.options.scale[axis]).round();
-                if !(units >= f64::from(i32::MIN) && units <= f64::from(i32::MAX)) {
-                    return Err(Error::CoordinateOutOfRange {
-                        index: self.written + i as u64,
-                        axis: ["x", "y", "z"][axis],
-                        value: coords[axis],
-                        scale: self.options.scale[axis],
-                        offset: self.options.offset[axis],
-                    });
-                }
-                scaled[axis] = units as i32;
-                self.min[axis] = self.min[axis].min(coords[axis]);
-                self.max[axis] = self.max[axis].max(coords[axis]);
-            }
-            let r = &mut bytes[i * record_len..(i + 1) * record_len];
-            r[0..4].copy_from_slice(&scaled[0].to_le_bytes());
-            r[4..8].copy_from_slice(&scaled[1].to_le_bytes());
-            r[8..12].copy_from_slice(&scaled[2].to_le_bytes());
-            r[12..14].copy_from_slice(&points.intensity[i].to_le_bytes());
-            r[14] = (points.return_number[i] & 0x0F) | (points.number_of_returns[i] << 4);
-            r[15] = 0; // classification flags, scanner channel, scan direction, edge
-            r[16] = points.classification[i];
-            r[17] = points.user_data[i];
-            let angle = (f64::from(points.scan_angle_deg[i]) / 0.006)
-                .round()
-                .clamp(-30_000.0, 30_000.0) as i16;
-            r[18..20].copy_from_slice(&angle.to_le_bytes());
-            r[20..22].copy_from_slice(&points.point_source_id[i].to_le_bytes());
-            r[22..30].copy_from_slice(&(points.time_s[i] - time_offset).to_le_bytes());
-            r[30..].copy_from_slice(&points.extra[i * self.extra_len..(i + 1) * self.extra_len]);
-        }
-        let writer = self.writer.as_mut().expect("writer is open until finish");
-        if let Err(source) = writer.write_points(&self.data) {
-            return Err(Error::Las {
-                path: self.path.clone(),
-                source,
+        if let Err((i, axis, value)) = packed {
+            self.pending.truncate(before);
+            return Err(Error::CoordinateOutOfRange {
+                index: self.stats.points + i as u64,
+                axis: ["x", "y", "z"][axis],
+                value,
+                scale: self.packing.scale[axis],
+                offset: self.packing.offset[axis],
             });
         }
-        self.written += n as u64;
-        Ok(())
+        stats.points += n as u64;
+        self.stats = stats;
+        let drained = if self.laz.is_some() {
+            self.submit_full_chunks()
+        } else if self.pending.len() >= FLUSH_BYTES {
+            self.flush_pending()
+        } else {
+            Ok(())
+        };
+        drained.inspect_err(|_| self.failed = true)
     }
 
-    /// Closes the file (header bounds and counts fixed) and renames it into place.
+    /// Writes the last points, the chunk table (LAZ) and the EVLRs, rewrites
+    /// the header with the final counts and bounds, and renames the file
+    /// into place.
     pub fn finish(mut self) -> Result<CloudSummary> {
-        let mut writer = self.writer.take().expect("writer is open until finish");
-        if let Err(source) = writer.close() {
-            // Leak the failed writer rather than let its Drop panic.
-            let _ = std::fs::remove_file(&self.temp);
-            return Err(Error::Las {
-                path: self.path.clone(),
-                source,
-            });
-        }
-        // Closed: dropping it now flushes nothing more and cannot panic.
-        let inner = ManuallyDrop::into_inner(writer).into_inner();
-        drop(inner);
+        self.check_usable()?;
+        // On error `self` drops here with `finished` unset: the partial
+        // file is removed.
+        self.close()?;
         std::fs::rename(&self.temp, &self.path).map_err(|source| Error::Io {
             path: self.path.clone(),
             source,
         })?;
-        let empty = self.written == 0;
+        self.finished = true;
+        let s = &self.stats;
+        if s.points == 0 {
+            return Ok(CloudSummary {
+                points: 0,
+                min: [f64::NAN; 3],
+                max: [f64::NAN; 3],
+            });
+        }
         Ok(CloudSummary {
-            points: self.written,
-            min: if empty { [f64::NAN; 3] } else { self.min },
-            max: if empty { [f64::NAN; 3] } else { self.max },
+            points: s.points,
+            min: [0, 1, 2].map(|a| self.stored(a, s.min[a])),
+            max: [0, 1, 2].map(|a| self.stored(a, s.max[a])),
         })
+    }
+
+    /// The coordinate, metres, that stored integer `units` on `axis` stands for.
+    fn stored(&self, axis: usize, units: i32) -> f64 {
+        f64::from(units) * self.packing.scale[axis] + self.packing.offset[axis]
+    }
+
+    fn check_usable(&self) -> Result<()> {
+        if self.failed || self.file.is_none() {
+            return Err(Error::Io {
+                path: self.temp.clone(),
+                source: std::io::Error::other("the cloud writer failed earlier"),
+            });
+        }
+        Ok(())
+    }
+
+    fn io_error(&self, source: std::io::Error) -> Error {
+        Error::Io {
+            path: self.temp.clone(),
+            source,
+        }
+    }
+
+    fn file(&mut self) -> &mut File {
+        self.file.as_mut().expect("checked open by check_usable")
+    }
+
+    /// LAS: writes the packed records to the file.
+    fn flush_pending(&mut self) -> Result<()> {
+        let mut pending = std::mem::take(&mut self.pending);
+        let written = self.file().write_all(&pending);
+        pending.clear();
+        self.pending = pending;
+        written.map_err(|e| self.io_error(e))
+    }
+
+    /// LAZ: hands every full chunk of the pending records to the pool, and
+    /// writes the chunks already compressed.
+    fn submit_full_chunks(&mut self) -> Result<()> {
+        let Some(laz) = self.laz.as_ref() else {
+            return Ok(());
+        };
+        let chunk_bytes = laz.chunk_bytes;
+        let full = self.pending.len() / chunk_bytes * chunk_bytes;
+        if full > 0 {
+            let mut rest = Vec::with_capacity(self.pending.capacity());
+            rest.extend_from_slice(&self.pending[full..]);
+            self.pending.truncate(full);
+            let records = Arc::new(std::mem::replace(&mut self.pending, rest));
+            for start in (0..full).step_by(chunk_bytes) {
+                self.submit(&records, start..start + chunk_bytes);
+            }
+        }
+        self.write_compressed(false)
+    }
+
+    /// Starts compressing `records[range]` (whole records) as one chunk.
+    fn submit(&mut self, records: &Arc<Vec<u8>>, range: Range<usize>) {
+        let Some(laz) = self.laz.as_mut() else {
+            return;
+        };
+        let record_len = FORMAT6_RECORD_LEN + self.extra_len;
+        let count = (range.len() / record_len) as u64;
+        let (sender, receiver) = mpsc::sync_channel(1);
+        let records = Arc::clone(records);
+        let vlr = Arc::clone(&laz.vlr);
+        rayon::spawn_fifo(move || {
+            let compressed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                let mut out = Vec::with_capacity(range.len() / 3);
+                laz::laszip::parallel::par_compress(&mut out, &records[range], &vlr)
+                    .map(|_| out)
+                    .map_err(|e| e.to_string())
+            }))
+            .unwrap_or_else(|_| Err("the LAZ compressor panicked".into()));
+            // The writer may have been dropped after an error: nobody waits.
+            let _ = sender.send(compressed);
+        });
+        laz.in_flight.push_back((count, receiver));
+    }
+
+    /// Writes compressed chunks in order: those ready (all when `all`), and
+    /// waits for the oldest while too many are in flight.
+    fn write_compressed(&mut self, all: bool) -> Result<()> {
+        loop {
+            let Some(laz) = self.laz.as_mut() else {
+                return Ok(());
+            };
+            let must_wait = all || laz.in_flight.len() > laz.max_in_flight;
+            let Some((count, receiver)) = laz.in_flight.front() else {
+                return Ok(());
+            };
+            let count = *count;
+            let outcome = if must_wait {
+                receiver.recv().map_err(|_| ())
+            } else {
+                match receiver.try_recv() {
+                    Ok(c) => Ok(c),
+                    Err(mpsc::TryRecvError::Empty) => return Ok(()),
+                    Err(mpsc::TryRecvError::Disconnected) => Err(()),
+                }
+            };
+            laz.in_flight.pop_front();
+            let bytes = match outcome {
+                Ok(Ok(bytes)) => bytes,
+                Ok(Err(message)) => return Err(self.io_error(std::io::Error::other(message))),
+                Err(()) => {
+                    return Err(
+                        self.io_error(std::io::Error::other("a LAZ compression job vanished"))
+                    );
+                }
+            };
+            laz.table.push(ChunkTableEntry {
+                point_count: count,
+                byte_count: bytes.len() as u64,
+            });
+            self.file()
+                .write_all(&bytes)
+                .map_err(|e| self.io_error(e))?;
+        }
+    }
+
+    /// Everything after the last slab, up to the rename.
+    fn close(&mut self) -> Result<()> {
+        let result = self.close_inner();
+        if result.is_err() {
+            self.failed = true;
+        }
+        result
+    }
+
+    fn close_inner(&mut self) -> Result<()> {
+        let point_start = u64::from(self.header.offset_to_point_data);
+        if self.laz.is_some() {
+            if !self.pending.is_empty() {
+                let records = Arc::new(std::mem::take(&mut self.pending));
+                let len = records.len();
+                self.submit(&records, 0..len);
+            }
+            self.write_compressed(true)?;
+            let mut table = Vec::new();
+            if let Some(laz) = self.laz.as_ref() {
+                laz.table
+                    .write_to(&mut table, &laz.vlr)
+                    .map_err(|e| self.io_error(e))?;
+            }
+            let wrote = write_chunk_table(self.file(), point_start, &table);
+            wrote.map_err(|e| self.io_error(e))?;
+        } else {
+            self.flush_pending()?;
+        }
+
+        let evlr_start = self
+            .file()
+            .stream_position()
+            .map_err(|e| self.io_error(e))?;
+        let mut tail = Vec::new();
+        for evlr in &self.evlrs {
+            evlr.write_to(&mut tail).map_err(|source| Error::Las {
+                path: self.path.clone(),
+                source,
+            })?;
+        }
+        if !self.evlrs.is_empty() {
+            self.header.evlr = Some(raw::header::Evlr {
+                start_of_first_evlr: evlr_start,
+                number_of_evlrs: self.evlrs.len() as u32,
+            });
+        }
+        self.fill_header_counts();
+        let mut head = Vec::with_capacity(usize::from(self.header.header_size));
+        self.header
+            .write_to(&mut head)
+            .map_err(|source| Error::Las {
+                path: self.path.clone(),
+                source,
+            })?;
+        let wrote = write_tail_and_header(self.file(), &tail, &head);
+        wrote.map_err(|e| self.io_error(e))?;
+        // Closed before the rename.
+        self.file = None;
+        Ok(())
+    }
+
+    /// Point counts and bounds of the raw header (LAS 1.4 R15: the legacy
+    /// 32-bit counts are zero for point formats 6 and above; the 64-bit
+    /// counts are always filled; bounds are zero for an empty file).
+    fn fill_header_counts(&mut self) {
+        let s = self.stats;
+        let h = &mut self.header;
+        h.number_of_point_records = 0;
+        h.number_of_points_by_return = [0; 5];
+        let mut by_return = [0u64; 15];
+        by_return.copy_from_slice(&s.by_return[1..16]);
+        h.large_file = Some(raw::header::LargeFile {
+            number_of_point_records: s.points,
+            number_of_points_by_return: by_return,
+        });
+        let (min, max) = if s.points == 0 {
+            ([0.0; 3], [0.0; 3])
+        } else {
+            (
+                [0, 1, 2].map(|a| self.stored(a, s.min[a])),
+                [0, 1, 2].map(|a| self.stored(a, s.max[a])),
+            )
+        };
+        let h = &mut self.header;
+        [h.min_x, h.min_y, h.min_z] = min;
+        [h.max_x, h.max_y, h.max_z] = max;
     }
 }
 
 impl Drop for CloudWriter {
     fn drop(&mut self) {
-        // Not finished: an error happened upstream. Close quietly (a failed
-        // close leaks the writer instead of panicking) and remove the half file.
-        if let Some(mut writer) = self.writer.take() {
-            if writer.close().is_ok() {
-                drop(ManuallyDrop::into_inner(writer));
-            }
+        // Not finished: an error happened upstream or here. Close the file
+        // and remove the half-written file; compression jobs still running
+        // find nobody listening and end on their own.
+        if !self.finished {
+            self.file = None;
             let _ = std::fs::remove_file(&self.temp);
         }
     }
+}
+
+/// LAZ: appends the chunk table and points the offset at the start of the
+/// point data to it.
+fn write_chunk_table(file: &mut File, point_start: u64, table: &[u8]) -> std::io::Result<()> {
+    let table_start = file.stream_position()?;
+    file.write_all(table)?;
+    file.seek(SeekFrom::Start(point_start))?;
+    file.write_all(&(table_start as i64).to_le_bytes())?;
+    file.seek(SeekFrom::End(0))?;
+    Ok(())
+}
+
+/// Appends the EVLRs and rewrites the header in place.
+fn write_tail_and_header(file: &mut File, tail: &[u8], head: &[u8]) -> std::io::Result<()> {
+    file.write_all(tail)?;
+    file.seek(SeekFrom::Start(0))?;
+    file.write_all(head)?;
+    Ok(())
+}
+
+/// `pack` with the extra-bytes length known only at run time.
+const DYNAMIC: usize = usize::MAX;
+
+/// Rounds half away from zero like [`f64::round`], without the libm call
+/// that baseline x86-64 makes for it; `None` when the result is not an i32
+/// (or `v` is not finite).
+#[inline(always)]
+fn round_to_i32(v: f64) -> Option<i32> {
+    if !(v > -3.0e9 && v < 3.0e9) {
+        return None;
+    }
+    let t = v as i64; // toward zero, exact here
+    let frac = v - t as f64; // exact: t is the integer part of v
+    // Branch-free: the fraction of real coordinates is random, a branch on
+    // it mispredicts half the time.
+    let r = t + i64::from(frac >= 0.5) - i64::from(frac <= -0.5);
+    i32::try_from(r).ok()
+}
+
+/// Appends the records of `points` to `out` (point format 6 then `E` extra
+/// bytes, or `extra_len` when `E` is [`DYNAMIC`]) and adds them to `stats`.
+/// On a coordinate that does not fit the scale and offset, returns its index
+/// in the slab, its axis and value; `out` and `stats` are then partly
+/// updated and must be discarded by the caller.
+fn pack<const E: usize>(
+    points: &CloudPoints,
+    extra_len: usize,
+    packing: &Packing,
+    out: &mut Vec<u8>,
+    stats: &mut CloudStats,
+) -> std::result::Result<(), (usize, usize, f64)> {
+    let el = if E == DYNAMIC { extra_len } else { E };
+    let record_len = FORMAT6_RECORD_LEN + el;
+    let n = points.len();
+    let start = out.len();
+    out.resize(start + n * record_len, 0);
+    let records = out[start..].chunks_exact_mut(record_len);
+    let columns = points
+        .x
+        .iter()
+        .zip(&points.y)
+        .zip(&points.z)
+        .zip(&points.time_s)
+        .zip(&points.intensity)
+        .zip(&points.return_number)
+        .zip(&points.number_of_returns)
+        .zip(&points.classification)
+        .zip(&points.scan_angle_deg)
+        .zip(&points.user_data)
+        .zip(&points.point_source_id);
+    let Packing {
+        scale,
+        offset,
+        time_offset,
+    } = *packing;
+    let mut min = stats.min;
+    let mut max = stats.max;
+    let mut by_return = stats.by_return;
+    for (i, (record, columns)) in records.zip(columns).enumerate() {
+        let ((((((((((x, y), z), t), intensity), rn), nr), class), angle), user), source) = columns;
+        let coords = [*x, *y, *z];
+        let mut units = [0i32; 3];
+        for axis in 0..3 {
+            match round_to_i32((coords[axis] - offset[axis]) / scale[axis]) {
+                Some(u) => units[axis] = u,
+                None => return Err((i, axis, coords[axis])),
+            }
+            min[axis] = min[axis].min(units[axis]);
+            max[axis] = max[axis].max(units[axis]);
+        }
+        let returns = rn & 0x0F;
+        by_return[usize::from(returns)] += 1;
+        // 0.006° units, clamped to ±180°; NaN stores 0.
+        let angle = round_to_i32((f64::from(*angle) / 0.006).clamp(-30_000.0, 30_000.0))
+            .unwrap_or(0) as i16;
+        let (core, extra) = record.split_at_mut(FORMAT6_RECORD_LEN);
+        let r: &mut [u8; FORMAT6_RECORD_LEN] = core.try_into().expect("30-byte core");
+        r[0..4].copy_from_slice(&units[0].to_le_bytes());
+        r[4..8].copy_from_slice(&units[1].to_le_bytes());
+        r[8..12].copy_from_slice(&units[2].to_le_bytes());
+        r[12..14].copy_from_slice(&intensity.to_le_bytes());
+        r[14] = returns | (nr << 4);
+        // r[15]: classification flags, scanner channel, scan direction, edge: 0.
+        r[16] = *class;
+        r[17] = *user;
+        r[18..20].copy_from_slice(&angle.to_le_bytes());
+        r[20..22].copy_from_slice(&source.to_le_bytes());
+        r[22..30].copy_from_slice(&(t - time_offset).to_le_bytes());
+        if el > 0 {
+            extra.copy_from_slice(&points.extra[i * el..i * el + el]);
+        }
+    }
+    stats.min = min;
+    stats.max = max;
+    stats.by_return = by_return;
+    Ok(())
 }
 
 /// The Extra Bytes VLR (LASF_Spec, record 4): one 192-byte descriptor per dimension.
@@ -558,5 +987,53 @@ mod tests {
             "the partial file is removed"
         );
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn round_to_i32_matches_f64_round() {
+        let mut cases = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            0.499_999_999_999_999_94,
+            -0.499_999_999_999_999_94,
+            1e-300,
+            4_503_599_627_370_495.5 / 2.0e6,
+            f64::from(i32::MAX),
+            f64::from(i32::MIN),
+            f64::from(i32::MAX) + 0.49,
+            f64::from(i32::MIN) - 0.49,
+        ];
+        let mut state = 0x1234_5678_9abc_def0u64;
+        for _ in 0..100_000 {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            let v = (state >> 11) as f64 / (1u64 << 53) as f64;
+            cases.push((v - 0.5) * 4.0e9);
+            cases.push((v - 0.5) * 100.0);
+            cases.push((v * 1e6).round() + 0.5);
+        }
+        for v in cases {
+            let r = v.round();
+            let expected =
+                (r >= f64::from(i32::MIN) && r <= f64::from(i32::MAX)).then_some(r as i32);
+            assert_eq!(round_to_i32(v), expected, "{v:?}");
+        }
+        for v in [
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::from(i32::MAX) + 0.5,
+            f64::from(i32::MIN) - 0.5,
+            1e300,
+        ] {
+            assert_eq!(round_to_i32(v), None, "{v:?}");
+        }
     }
 }

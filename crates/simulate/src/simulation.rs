@@ -47,6 +47,7 @@ const STREAM_GNSS: u64 = 3;
 const STREAM_LIDAR_LINK: u64 = 4;
 const STREAM_IMU_LINK: u64 = 5;
 const STREAM_GNSS_LINK: u64 = 6;
+const STREAM_LIDAR_POSITION_LINK: u64 = 7;
 
 /// The true world point of one firing that returned.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -512,7 +513,10 @@ impl Simulation {
                 bytes: bytes.to_vec(),
             });
         }
-        // Position packets at whole UTC seconds of the LiDAR clock.
+        // Position packets at whole UTC seconds of the LiDAR clock, on their
+        // own port: their receive times are drawn on a link of their own
+        // (the data link's are already ordered to the end of the drive).
+        let mut link = self.transport(STREAM_LIDAR_POSITION_LINK, &self.scene.clocks.lidar);
         let mut position = Vec::new();
         let interval = cfg.position_packet_interval_s;
         let start_reading = clock.reading(0.0); // seconds after the start
