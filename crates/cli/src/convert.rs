@@ -201,6 +201,8 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         calibration,
         model: None,
     };
+    // The scan touched every page; converting reads them again in order.
+    input.release_before(u64::MAX);
     let bar = bytes_bar(bytes.len() as u64, args.quiet || args.json, "convert");
     let summary = convert(
         bytes,
@@ -210,7 +212,11 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         &options,
         &args.output,
         args.trajectory_out.as_deref(),
-        &|done| bar.set_position(done),
+        &|done| {
+            bar.set_position(done);
+            // Keep 16 MiB behind the reading point (decoding context).
+            input.release_before(done.saturating_sub(16 << 20));
+        },
     )
     .with_context(|| {
         format!(

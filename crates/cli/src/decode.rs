@@ -121,8 +121,12 @@ pub fn run(args: DecodeArgs) -> Result<()> {
         );
     }
     let bar = bytes_bar(bytes.len() as u64, quiet, "decode");
+    // The scan touched every page; decoding reads them again in order.
+    input.release_before(u64::MAX);
     let summary = decode_to_cloud(bytes, &scan, &options, &args.output, &|done| {
-        bar.set_position(done)
+        bar.set_position(done);
+        // Keep 16 MiB behind the reading point (decoding context).
+        input.release_before(done.saturating_sub(16 << 20));
     })
     .with_context(|| {
         format!(

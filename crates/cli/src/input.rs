@@ -28,7 +28,29 @@ impl InputBytes {
         #[allow(unsafe_code)]
         let map = unsafe { memmap2::Mmap::map(&file) }
             .with_context(|| format!("cannot map {}", path.display()))?;
+        // Read-ahead for the sequential passes (a hint; failure is harmless).
+        let _ = map.advise(memmap2::Advice::Sequential);
         Ok(InputBytes::Mapped(map))
+    }
+
+    /// Lets the kernel drop the pages before byte `upto` (already processed)
+    /// from this process's resident set, so memory stays bounded on captures
+    /// of any length; a later read of them faults the same bytes back in.
+    pub fn release_before(&self, upto: u64) {
+        if let InputBytes::Mapped(map) = self {
+            const PAGE: usize = 4096;
+            let len = (upto.min(map.len() as u64) as usize) / PAGE * PAGE;
+            if len > 0 {
+                // SAFETY: the map is a read-only mapping of a file we do not
+                // write; MADV_DONTNEED only discards resident pages, and any
+                // later access re-reads the identical file contents, so every
+                // live borrow of these bytes keeps seeing the same values.
+                #[allow(unsafe_code)]
+                let _ = unsafe {
+                    map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, 0, len)
+                };
+            }
+        }
     }
 
     pub fn bytes(&self) -> &[u8] {

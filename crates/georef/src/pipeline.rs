@@ -24,7 +24,7 @@ use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
 /// Packets decoded per parallel task.
 pub const TASK_PACKETS: usize = 256;
 /// Packets gathered before the tasks are handed to the thread pool.
-pub const CHUNK_PACKETS: usize = 8 * TASK_PACKETS;
+pub const CHUNK_PACKETS: usize = 4 * TASK_PACKETS;
 
 /// Counters a [`PointStage`] keeps: points it dropped, by reason index.
 pub type StageDrops = [u64; 4];
