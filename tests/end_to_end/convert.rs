@@ -2,6 +2,8 @@
 //! every link of the chain (boresight, LiDAR lever arm, attitude, antenna
 //! lever arm, RTK baseline from a base, output CRS) against its closed form.
 
+use std::path::Path;
+
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use sensors::mip::{DESC_SET_SENSOR, MipData, MipPacketBuilder};
 use sensors::records::{attitude_from_ned_frd_euler, ned_frd_euler_from_attitude};
@@ -114,6 +116,34 @@ impl StaticRig {
     }
 }
 
+/// Runs `convert --rig RIG --lidar L --imu I --gnss G -o OUT EXTRA...`.
+fn convert_files(
+    rig: &Path,
+    lidar: &Path,
+    imu: &Path,
+    gnss: &Path,
+    out: &Path,
+    extra: &[&str],
+) -> std::process::Output {
+    let mut args = vec![
+        "convert",
+        "--rig",
+        rig.to_str().unwrap(),
+        "--lidar",
+        lidar.to_str().unwrap(),
+    ];
+    args.extend([
+        "--imu",
+        imu.to_str().unwrap(),
+        "--gnss",
+        gnss.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    args.extend_from_slice(extra);
+    run(&args)
+}
+
 #[test]
 fn static_vehicle_points_follow_every_link_of_the_chain() {
     let rig = StaticRig::example();
@@ -139,22 +169,10 @@ fn static_vehicle_points_follow_every_link_of_the_chain() {
         "0.5",
         "--json",
     ]));
-    let s = json_stdout(&run(&[
-        "convert",
-        "--rig",
-        rig_path.to_str().unwrap(),
-        "--lidar",
-        capture.to_str().unwrap(),
-        "--imu",
-        imu.to_str().unwrap(),
-        "--gnss",
-        gnss.to_str().unwrap(),
-        "-o",
-        world.to_str().unwrap(),
-        "--trajectory-out",
-        trajectory.to_str().unwrap(),
-        "--json",
-    ]));
+    let extra = ["--trajectory-out", trajectory.to_str().unwrap(), "--json"];
+    let s = json_stdout(&convert_files(
+        &rig_path, &capture, &imu, &gnss, &world, &extra,
+    ));
     assert_eq!(s["time"]["lidar_hour_from"], "gprmc");
     assert_eq!(s["dropped"]["no_pose_outside_trajectory"], 0, "{s}");
     let (_, sensor_points) = read_cloud(&sensor);
@@ -210,20 +228,14 @@ fn utm_and_ecef_outputs_are_the_enu_points_reprojected() {
         let rig_path = dir.path().join(format!("rig-{crs}.toml"));
         std::fs::write(&rig_path, rig.rig_toml(crs)).unwrap();
         let out = dir.path().join(format!("{crs}.laz"));
-        let s = json_stdout(&run(&[
-            "convert",
-            "--rig",
-            rig_path.to_str().unwrap(),
-            "--lidar",
-            capture.to_str().unwrap(),
-            "--imu",
-            imu.to_str().unwrap(),
-            "--gnss",
-            gnss.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "--json",
-        ]));
+        let s = json_stdout(&convert_files(
+            &rig_path,
+            &capture,
+            &imu,
+            &gnss,
+            &out,
+            &["--json"],
+        ));
         if crs == "utm" {
             assert_eq!(s["crs"], "utm 33N (EPSG:32633)");
         }
@@ -274,20 +286,14 @@ fn points_outside_the_trajectory_are_dropped_and_counted() {
     std::fs::write(&gnss, rig.gnss_log()).unwrap();
     let out = dir.path().join("cut.las");
     let capture = fixture("vlp16_room.pcap");
-    let s = json_stdout(&run(&[
-        "convert",
-        "--rig",
-        rig_path.to_str().unwrap(),
-        "--lidar",
-        capture.to_str().unwrap(),
-        "--imu",
-        imu.to_str().unwrap(),
-        "--gnss",
-        gnss.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--json",
-    ]));
+    let s = json_stdout(&convert_files(
+        &rig_path,
+        &capture,
+        &imu,
+        &gnss,
+        &out,
+        &["--json"],
+    ));
     let dropped = s["dropped"]["no_pose_outside_trajectory"].as_u64().unwrap();
     let kept = s["points_out"].as_u64().unwrap();
     assert!(dropped > 10_000 && kept > 10_000, "{s}");
@@ -313,19 +319,7 @@ fn a_misspelt_rig_key_is_an_error_naming_line_and_key() {
     .unwrap();
     let capture = fixture("vlp16_room.pcap");
     let out = dir.path().join("x.las");
-    let r = run(&[
-        "convert",
-        "--rig",
-        rig_path.to_str().unwrap(),
-        "--lidar",
-        capture.to_str().unwrap(),
-        "--imu",
-        capture.to_str().unwrap(),
-        "--gnss",
-        capture.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-    ]);
+    let r = convert_files(&rig_path, &capture, &capture, &capture, &out, &[]);
     assert_eq!(r.status.code(), Some(1));
     let stderr = String::from_utf8_lossy(&r.stderr);
     assert!(

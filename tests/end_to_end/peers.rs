@@ -5,9 +5,10 @@
 //! tests/python/requirements.txt). Without it these tests print that they
 //! skipped; with `LIDAR_GEOREF_REQUIRE_PEERS=1` (CI) they fail instead.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
+use crate::support::peer_python;
 use sensors::pcap::{LinkType, PcapWriter, TimestampResolution, udp_ipv4_ethernet_frame};
 use serde_json::Value;
 use vlp16::encode::{Echo, FiringGeometry, Rotor, encode_rotation};
@@ -18,24 +19,6 @@ const DATA: &str = concat!(
     "/../../../shared/data/velodyne/"
 );
 const SCRIPTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/python/");
-
-/// The peer's Python, or None after printing why the test skips (panics
-/// when CI requires the peers).
-fn peer_python(test: &str) -> Option<PathBuf> {
-    match std::env::var_os("LIDAR_GEOREF_PYTHON") {
-        Some(p) => Some(PathBuf::from(p)),
-        None => {
-            assert!(
-                std::env::var("LIDAR_GEOREF_REQUIRE_PEERS").as_deref() != Ok("1"),
-                "{test}: LIDAR_GEOREF_REQUIRE_PEERS=1 but LIDAR_GEOREF_PYTHON is not set"
-            );
-            println!(
-                "{test}: skipped: set LIDAR_GEOREF_PYTHON to a python with tests/python/requirements.txt"
-            );
-            None
-        }
-    }
-}
 
 /// Runs a script of tests/python and parses the JSON it prints.
 fn run_script(python: &Path, script: &str, args: &[&str]) -> Value {

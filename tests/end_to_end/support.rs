@@ -63,7 +63,6 @@ pub fn read_cloud(path: &Path) -> (las::Header, Vec<las::Point>) {
 ///
 /// Returns `None` (and prints that the test skipped) when unset, and panics
 /// when `LIDAR_GEOREF_REQUIRE_PEERS=1` demands the cross-checks run (CI).
-#[allow(dead_code)] // the peer cross-checks call it
 pub fn peer_python(test: &str) -> Option<PathBuf> {
     match std::env::var_os("LIDAR_GEOREF_PYTHON") {
         Some(p) => Some(PathBuf::from(p)),

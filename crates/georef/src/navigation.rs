@@ -29,24 +29,6 @@ pub struct Navigation {
     pub untimed: u64,
 }
 
-/// Name of a format as the summaries print it.
-pub fn format_name(format: Format) -> &'static str {
-    match format {
-        Format::Pcap => "pcap",
-        Format::Pcapng => "pcapng",
-        Format::Mcap => "mcap",
-        Format::Mip => "mip",
-        Format::Sbp => "sbp",
-        Format::Novatel => "novatel",
-        Format::Nmea => "nmea",
-        Format::Sbet => "sbet",
-        Format::Csv => "csv",
-        Format::IbeoIdc => "ibeo",
-        #[allow(unreachable_patterns)]
-        _ => "unknown",
-    }
-}
-
 /// Reads the attitudes and positions of one log.
 ///
 /// `format` forces a format (from the rig); otherwise it is recognised by
@@ -67,7 +49,7 @@ pub fn read_log(
         }
     };
     let mut nav = Navigation::default();
-    let name = format_name(format);
+    let name = format.name();
     match format {
         Format::Mip => {
             let mut framer = MipFramer::new(bytes);
@@ -126,7 +108,7 @@ pub fn read_log(
         other => {
             return Err(Error::NoData(format!(
                 "a {} file holds no IMU or GNSS log (give it as --lidar or --session)",
-                format_name(other)
+                other.name()
             )));
         }
     }
