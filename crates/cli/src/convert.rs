@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use georef::capture_scan::scan_capture;
+use georef::capture_scan::scan_capture_with_progress;
 use georef::convert::{ConvertOptions, ConvertSummary, HourSource, convert};
 use georef::navigation::{Navigation, read_log, read_session};
 use georef::rig::{GnssFormat, ImuFormat, Rig};
@@ -180,8 +180,10 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         data_port: args.data_port,
         position_port: args.position_port,
     };
-    let scan =
-        scan_capture(bytes, input_options).with_context(|| format!("{}", lidar_path.display()))?;
+    let scan = scan_capture_with_progress(bytes, input_options, &|done| {
+        input.release_before(done.saturating_sub(16 << 20))
+    })
+    .with_context(|| format!("{}", lidar_path.display()))?;
     if let Some(err) = &scan.container_error {
         eprintln!(
             "warning: {}: {err}; converting what came before",

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use georef::capture_scan::scan_capture;
+use georef::capture_scan::scan_capture_with_progress;
 use georef::sensor_cloud::{CloudTime, DecodeOptions, DecodeSummary, decode_to_cloud};
 use georef::velodyne_input::InputOptions;
 use serde_json::json;
@@ -75,8 +75,10 @@ pub fn run(args: DecodeArgs) -> Result<()> {
         data_port: args.data_port,
         position_port: args.position_port,
     };
-    let scan =
-        scan_capture(bytes, input_options).with_context(|| format!("{}", args.input.display()))?;
+    let scan = scan_capture_with_progress(bytes, input_options, &|done| {
+        input.release_before(done.saturating_sub(16 << 20))
+    })
+    .with_context(|| format!("{}", args.input.display()))?;
     let model = args.model.as_deref().map(Model::from_name).transpose()?;
     let calibration = match &args.calibration {
         Some(path) => {

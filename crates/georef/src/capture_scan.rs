@@ -134,6 +134,17 @@ pub fn nmea_time(sentence: &[u8]) -> NmeaTime {
 
 /// Scans a capture's bytes.
 pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> {
+    scan_capture_with_progress(bytes, options, &|_| {})
+}
+
+/// Scans a capture's bytes, telling `progress` the byte offset reached every
+/// few thousand records (so a caller can show a bar or release pages).
+pub fn scan_capture_with_progress(
+    bytes: &[u8],
+    options: InputOptions,
+    progress: &dyn Fn(u64),
+) -> Result<CaptureScan> {
+    let mut records = 0u64;
     let mut detection: Vec<Vec<u8>> = Vec::new();
     let mut scan = CaptureScan {
         container: Container::Pcap,
@@ -163,6 +174,10 @@ pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> 
     let mut data_index = 0u64;
     let mut nominal_period_us: Option<f64> = None;
     let walk = for_each_payload(bytes, options, |payload| {
+        records += 1;
+        if records % 4096 == 0 {
+            progress(payload.offset);
+        }
         if let Some(t) = payload.host_time_ns {
             let span = scan.host_span_ns.get_or_insert((t, t));
             span.0 = span.0.min(t);

@@ -590,7 +590,7 @@ impl CloudWriter {
         let chunk_bytes = laz.chunk_bytes;
         let full = self.pending.len() / chunk_bytes * chunk_bytes;
         if full > 0 {
-            let mut rest = Vec::with_capacity(self.pending.capacity());
+            let mut rest = Vec::with_capacity(chunk_bytes.max(FLUSH_BYTES));
             rest.extend_from_slice(&self.pending[full..]);
             self.pending.truncate(full);
             let records = Arc::new(std::mem::replace(&mut self.pending, rest));
