@@ -175,7 +175,7 @@ pub fn scan_capture_with_progress(
     let mut nominal_period_us: Option<f64> = None;
     let walk = for_each_payload(bytes, options, |payload| {
         records += 1;
-        if records % 4096 == 0 {
+        if records.is_multiple_of(4096) {
             progress(payload.offset);
         }
         if let Some(t) = payload.host_time_ns {

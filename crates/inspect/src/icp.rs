@@ -2,7 +2,7 @@
 //! of cloud B by iterating nearest-neighbour pairing, trimming and the
 //! closed-form rigid fit (Kabsch: SVD of the cross-covariance).
 
-use nalgebra::{Matrix3, Rotation3, Vector3};
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
@@ -53,7 +53,7 @@ impl RigidTransform {
 
     /// The rotation angle of R, degrees.
     pub fn angle_deg(&self) -> f64 {
-        self.rotation.angle().to_degrees()
+        rotation_angle(&self.rotation).to_degrees()
     }
 
     /// Applies the transform to a point, metres.
@@ -116,6 +116,12 @@ pub struct Alignment {
     pub rms_before_m: f64,
     /// The same after alignment, metres.
     pub rms_after_m: f64,
+}
+
+/// The angle of a rotation, radians, robust near the identity (through the
+/// quaternion, where `acos` of the trace would overflow its domain).
+pub fn rotation_angle(r: &Rotation3<f64>) -> f64 {
+    UnitQuaternion::from_rotation_matrix(r).angle()
 }
 
 fn rms(source: &[[f64; 3]], target: &PointTree, t: &RigidTransform) -> f64 {
@@ -208,12 +214,16 @@ pub fn align(source: &[[f64; 3]], target: &PointTree, options: &IcpOptions) -> R
         let v = v_t.transpose();
         let d = (v * u.transpose()).determinant().signum();
         let r = v * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();
-        let rotation = Rotation3::from_matrix_unchecked(r);
+        // Through the quaternion: exactly orthonormal, whatever rounding did to the SVD.
+        let rotation =
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r))
+                .to_rotation_matrix();
         let step = RigidTransform {
             rotation,
             translation: ct - rotation * cs,
         };
         total = step.after(&total);
+        total.rotation = UnitQuaternion::from_rotation_matrix(&total.rotation).to_rotation_matrix();
         // The largest move of a sample by this step: bounded by the move of
         // the centroid plus the rotation angle times the sample's extent.
         let extent = pairs
@@ -221,7 +231,7 @@ pub fn align(source: &[[f64; 3]], target: &PointTree, options: &IcpOptions) -> R
             .map(|(_, s, _)| (s - cs).norm())
             .fold(0.0, f64::max);
         let moved =
-            (step.rotation * cs + step.translation - cs).norm() + step.rotation.angle() * extent;
+            (step.rotation * cs + step.translation - cs).norm() + rotation_angle(&step.rotation) * extent;
         if moved < options.convergence_m {
             converged = true;
             break;

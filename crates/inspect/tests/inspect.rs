@@ -3,6 +3,7 @@
 
 use std::path::Path;
 
+use inspect::icp::rotation_angle;
 use inspect::quicklook::{BACKGROUND, FOREGROUND, TRAJECTORY};
 use inspect::{
     CompareOptions, DistanceAccumulator, IcpOptions, PointTree, QuicklookOptions, RigidTransform,
@@ -39,10 +40,16 @@ fn write_cloud(path: &Path, points: &[[f64; 3]]) {
     writer.close().unwrap();
 }
 
-/// A square grid of `n × n` points at `spacing_m`, at height `z`.
+/// A coordinate on the 0.1 mm storage grid, computed as the `las` reader
+/// computes it (integer × scale + offset), so the file holds it exactly.
+fn stored(c: f64) -> f64 {
+    (c / 0.0001).round() * 0.0001 + 0.0
+}
+
+/// A square grid of `n × n` points at `spacing_m`, at height `z`, on the storage grid.
 fn grid(n: usize, spacing_m: f64, z: f64) -> Vec<[f64; 3]> {
     (0..n * n)
-        .map(|i| [(i % n) as f64 * spacing_m, (i / n) as f64 * spacing_m, z])
+        .map(|i| [(i % n) as f64 * spacing_m, (i / n) as f64 * spacing_m, z].map(stored))
         .collect()
 }
 
@@ -106,7 +113,7 @@ fn random_points_against_themselves_are_zero_and_fully_covered() {
     // On the 0.1 mm storage grid so that the file holds the points exactly.
     let points: Vec<[f64; 3]> = random_cloud(5000, [20.0, 20.0, 5.0], 7)
         .into_iter()
-        .map(|p| p.map(|c| (c * 1e4).round() / 1e4))
+        .map(|p| p.map(stored))
         .collect();
     write_cloud(&a, &points);
     let b = PointTree::new(points).unwrap();
@@ -161,10 +168,6 @@ fn icp_recovers_a_2_degree_rotation_and_a_30_cm_translation() {
     let axis = Unit::new_normalize(Vector3::new(0.3, -0.4, 1.0));
     let rotation = UnitQuaternion::from_axis_angle(&axis, 2f64.to_radians()).to_rotation_matrix();
     let translation = Vector3::new(0.2, -0.2, 0.1).normalize() * 0.3;
-    let truth = RigidTransform {
-        rotation,
-        translation,
-    };
     // A = truth⁻¹(B), so that aligning A onto B must find `truth`.
     let a: Vec<[f64; 3]> = b
         .iter()
@@ -175,7 +178,7 @@ fn icp_recovers_a_2_degree_rotation_and_a_30_cm_translation() {
         .collect();
     let tree = PointTree::new(b).unwrap();
     let found = align(&a, &tree, &IcpOptions::default()).unwrap();
-    let angle_error = (found.transform.rotation.inverse() * rotation).angle();
+    let angle_error = rotation_angle(&(found.transform.rotation.inverse() * rotation));
     let translation_error = (found.transform.translation - translation).norm();
     assert!(angle_error < 1e-6, "{angle_error} rad");
     assert!(translation_error < 1e-6, "{translation_error} m");
@@ -186,7 +189,7 @@ fn icp_recovers_a_2_degree_rotation_and_a_30_cm_translation() {
     // The reported roll/pitch/yaw rebuild the rotation.
     let t = found.transform.translation;
     let rebuilt = RigidTransform::from_rpy_deg(found.transform.rpy_deg(), [t.x, t.y, t.z]);
-    assert!((rebuilt.rotation.inverse() * rotation).angle() < 1e-6);
+    assert!(rotation_angle(&(rebuilt.rotation.inverse() * rotation)) < 1e-6);
 }
 
 #[test]
