@@ -19,7 +19,6 @@ use rayon::prelude::*;
 use vlp16::{DataPacket, Decoder, DecoderConfig, Model, PointBatch};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/velodyne/");
-const TASK_PACKETS: usize = 256;
 
 /// The data payloads of a capture, in stream order.
 fn payloads(file: &str) -> Vec<Vec<u8>> {
@@ -47,14 +46,18 @@ fn decode_all(decoder: &Decoder, views: &[&DataPacket], batch: &mut PointBatch) 
 }
 
 /// Rayon over chunks, one reused batch per chunk slot.
+/// Packets per parallel task in this bench: small enough that the short
+/// real captures split into many tasks (the pipeline's chunks hold 4 × 256).
+const BENCH_TASK_PACKETS: usize = 32;
+
 fn decode_parallel(decoder: &Decoder, views: &[&DataPacket], batches: &mut [PointBatch]) -> usize {
     batches
         .par_iter_mut()
         .enumerate()
         .map(|(t, batch)| {
             batch.clear();
-            let end = ((t + 1) * TASK_PACKETS).min(views.len());
-            for i in t * TASK_PACKETS..end {
+            let end = ((t + 1) * BENCH_TASK_PACKETS).min(views.len());
+            for i in t * BENCH_TASK_PACKETS..end {
                 decoder
                     .decode_in_context(views, i, 0.0, batch)
                     .expect("clean packets");
@@ -113,8 +116,8 @@ fn decode(c: &mut Criterion) {
         group.bench_function("single_thread", |b| {
             b.iter(|| decode_all(&decoder, black_box(&views), &mut batch))
         });
-        let mut batches: Vec<PointBatch> = (0..views.len().div_ceil(TASK_PACKETS))
-            .map(|_| PointBatch::with_capacity(TASK_PACKETS * 384))
+        let mut batches: Vec<PointBatch> = (0..views.len().div_ceil(BENCH_TASK_PACKETS))
+            .map(|_| PointBatch::with_capacity(BENCH_TASK_PACKETS * 384))
             .collect();
         assert_eq!(
             decode_parallel(&decoder, &views, &mut batches) as u64,

@@ -2,11 +2,13 @@
 //! IMU and RTK GNSS logs. This binary only parses arguments, reports
 //! progress and prints summaries; the work is done by the libraries.
 
+mod compare;
 mod convert;
 mod decode;
 mod info;
 mod input;
 mod progress;
+mod quicklook;
 mod simulate;
 mod sync;
 
@@ -34,6 +36,10 @@ enum Command {
     Sync(sync::SyncArgs),
     /// Synthetic sensor logs with ground truth, for tests and accuracy studies.
     Simulate(simulate::SimulateArgs),
+    /// Cloud-to-cloud or cloud-to-scene distances: RMS, percentiles, histogram, coverage.
+    Compare(compare::CompareArgs),
+    /// A top-down PNG of a cloud coloured by height, intensity or a dimension.
+    Quicklook(quicklook::QuicklookArgs),
 }
 
 fn main() -> ExitCode {
@@ -55,6 +61,8 @@ fn main() -> ExitCode {
         Command::Convert(args) => convert::run(args),
         Command::Sync(args) => sync::run(args),
         Command::Simulate(args) => simulate::run(args),
+        Command::Compare(args) => compare::run(args),
+        Command::Quicklook(args) => quicklook::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -215,9 +215,8 @@ pub fn align(source: &[[f64; 3]], target: &PointTree, options: &IcpOptions) -> R
         let d = (v * u.transpose()).determinant().signum();
         let r = v * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();
         // Through the quaternion: exactly orthonormal, whatever rounding did to the SVD.
-        let rotation =
-            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r))
-                .to_rotation_matrix();
+        let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r))
+            .to_rotation_matrix();
         let step = RigidTransform {
             rotation,
             translation: ct - rotation * cs,
@@ -230,8 +229,8 @@ pub fn align(source: &[[f64; 3]], target: &PointTree, options: &IcpOptions) -> R
             .iter()
             .map(|(_, s, _)| (s - cs).norm())
             .fold(0.0, f64::max);
-        let moved =
-            (step.rotation * cs + step.translation - cs).norm() + rotation_angle(&step.rotation) * extent;
+        let moved = (step.rotation * cs + step.translation - cs).norm()
+            + rotation_angle(&step.rotation) * extent;
         if moved < options.convergence_m {
             converged = true;
             break;

@@ -68,7 +68,13 @@ impl Lcg {
 fn random_cloud(n: usize, size: [f64; 3], seed: u64) -> Vec<[f64; 3]> {
     let mut rng = Lcg(seed);
     (0..n)
-        .map(|_| [rng.next() * size[0], rng.next() * size[1], rng.next() * size[2]])
+        .map(|_| {
+            [
+                rng.next() * size[0],
+                rng.next() * size[1],
+                rng.next() * size[2],
+            ]
+        })
         .collect()
 }
 
@@ -103,7 +109,12 @@ fn plane_against_its_copy_shifted_by_3_mm_is_3_mm_everywhere() {
         tolerance_m: 0.002,
         ..CompareOptions::default()
     };
-    assert_eq!(cloud_to_surface(&a, |p| p[2].abs(), &tight).unwrap().coverage, 0.0);
+    assert_eq!(
+        cloud_to_surface(&a, |p| p[2].abs(), &tight)
+            .unwrap()
+            .coverage,
+        0.0
+    );
 }
 
 #[test]
@@ -226,7 +237,12 @@ fn quicklook_colours_known_pixels_and_draws_legend_scale_bar_and_trajectory() {
     let cloud = dir.path().join("c.las");
     write_cloud(
         &cloud,
-        &[[0.0, 0.0, 0.0], [5.0, 5.0, 5.0], [10.0, 10.0, 10.0], [10.0, 10.0, 7.0]],
+        &[
+            [0.0, 0.0, 0.0],
+            [5.0, 5.0, 5.0],
+            [10.0, 10.0, 10.0],
+            [10.0, 10.0, 7.0],
+        ],
     );
     let options = QuicklookOptions {
         pixel_m: Some(0.5),
@@ -250,7 +266,10 @@ fn quicklook_colours_known_pixels_and_draws_legend_scale_bar_and_trajectory() {
     // The legend bar runs from high (top) to low (bottom).
     let l = q.legend;
     assert_eq!(q.image.get(l.x, l.y).unwrap(), viridis(1.0));
-    assert_eq!(q.image.get(l.x + l.width - 1, l.y + l.height - 1).unwrap(), viridis(0.0));
+    assert_eq!(
+        q.image.get(l.x + l.width - 1, l.y + l.height - 1).unwrap(),
+        viridis(0.0)
+    );
     // Its labels are drawn right of it.
     let labels = (l.x + l.width..q.image.width)
         .flat_map(|x| (l.y..l.y + l.height).map(move |y| (x, y)))
@@ -267,7 +286,9 @@ fn quicklook_colours_known_pixels_and_draws_legend_scale_bar_and_trajectory() {
     // Written as a PNG and read back: the same size and pixels.
     let png_path = dir.path().join("q.png");
     q.image.write_png(&png_path).unwrap();
-    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png_path).unwrap()));
+    let decoder = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(&png_path).unwrap(),
+    ));
     let mut reader = decoder.read_info().unwrap();
     let mut buf = vec![0; reader.output_buffer_size().unwrap()];
     let frame = reader.next_frame(&mut buf).unwrap();
@@ -313,7 +334,10 @@ fn the_bitmap_font_renders_every_digit_distinctly() {
         n
     };
     // At scale 2 every font pixel is 4 image pixels; "10m" is its glyphs' sum.
-    assert_eq!(lit_one("10m", 2), 4 * (lit_one("1", 1) + lit_one("0", 1) + lit_one("m", 1)));
+    assert_eq!(
+        lit_one("10m", 2),
+        4 * (lit_one("1", 1) + lit_one("0", 1) + lit_one("m", 1))
+    );
     assert_eq!(font::text_width("10m", 2), (3 * 6 - 1) * 2);
     // "8" lights exactly where its rows say, offset by the origin.
     let mut pixels = Vec::new();
