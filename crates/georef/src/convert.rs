@@ -24,9 +24,9 @@ use crate::capture_scan::CaptureScan;
 use crate::clock_sync::SyncConfig;
 use crate::error::{Error, Result};
 use crate::geodesy::{Geodetic, LocalTangentPlane, UtmZone, ZoneRule};
-use crate::las_output::{AZIMUTH, CloudOptions, CloudPoints, CloudSummary, LasTime, RANGE, RING};
+use crate::las_output::{CloudOptions, CloudPoints, CloudSummary, LasTime};
 use crate::navigation::Navigation;
-use crate::pipeline::{self, PacketClock, PointStage, StageDrops};
+use crate::pipeline::{self, ExtraLayout, PacketClock, PointStage, StageDrops};
 use crate::rig::{ClockSource, LidarModel, OutputCrs, Rig};
 use crate::time_sync::{
     MappedPacketClock, StreamClock, attitude_clock, fix_clock, lidar_clock, retime_attitudes,
@@ -244,7 +244,7 @@ impl PointStage for GeorefStage<'_> {
             out.x.push(xyz[0]);
             out.y.push(xyz[1]);
             out.z.push(xyz[2]);
-            pipeline::push_attributes(batch, i, self.point_source_id, out);
+            pipeline::push_attributes(batch, i, self.point_source_id, ExtraLayout::RingRange, out);
         }
     }
 }
@@ -390,7 +390,7 @@ pub fn convert(
         offset: frame.las_offset()?,
         time: LasTime::AdjustedStandardGps,
         wkt: Some(frame.wkt()),
-        extra: vec![RING, AZIMUTH, RANGE],
+        extra: ExtraLayout::RingRange.dimensions(),
         system_identifier: model.name().to_owned(),
         ..CloudOptions::default()
     };

@@ -316,11 +316,37 @@ fn time_span(times: &[f64]) -> Option<(f64, f64)> {
         })
 }
 
+/// Which extra-bytes dimensions a stage writes after the LAS fields.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExtraLayout {
+    /// `ring` u16, `azimuth` f32, `range` f32 (`decode`, DESIGN §4).
+    RingAzimuthRange,
+    /// `ring` u16, `range` f32 (`convert`: the azimuth is the scan angle already).
+    RingRange,
+}
+
+impl ExtraLayout {
+    /// The dimensions, for the cloud's Extra Bytes VLR.
+    pub fn dimensions(self) -> Vec<crate::las_output::ExtraDimension> {
+        use crate::las_output::{AZIMUTH, RANGE, RING};
+        match self {
+            ExtraLayout::RingAzimuthRange => vec![RING, AZIMUTH, RANGE],
+            ExtraLayout::RingRange => vec![RING, RANGE],
+        }
+    }
+}
+
 /// Appends one point's attributes (all but the coordinates) from a decoded
 /// batch: intensity ×256 (8 → 16 bit), scan angle = azimuth in (−180, 180],
-/// user data = ring, extra bytes ring (u16), azimuth (f32), range (f32).
+/// user data = ring, and the extra bytes of `layout`.
 #[inline]
-pub fn push_attributes(batch: &PointBatch, i: usize, point_source_id: u16, out: &mut CloudPoints) {
+pub fn push_attributes(
+    batch: &PointBatch,
+    i: usize,
+    point_source_id: u16,
+    layout: ExtraLayout,
+    out: &mut CloudPoints,
+) {
     let azimuth = batch.azimuth_deg[i];
     out.time_s.push(batch.time_s[i]);
     out.intensity.push(u16::from(batch.intensity[i]) << 8);
@@ -335,7 +361,9 @@ pub fn push_attributes(batch: &PointBatch, i: usize, point_source_id: u16, out: 
     out.user_data.push(batch.ring[i].min(255) as u8);
     out.point_source_id.push(point_source_id);
     out.extra.extend_from_slice(&batch.ring[i].to_le_bytes());
-    out.extra.extend_from_slice(&azimuth.to_le_bytes());
+    if layout == ExtraLayout::RingAzimuthRange {
+        out.extra.extend_from_slice(&azimuth.to_le_bytes());
+    }
     out.extra.extend_from_slice(&batch.range_m[i].to_le_bytes());
 }
 
@@ -366,7 +394,7 @@ impl PointStage for SensorFrame {
             out.x.push(f64::from(batch.x[i]));
             out.y.push(f64::from(batch.y[i]));
             out.z.push(f64::from(batch.z[i]));
-            push_attributes(batch, i, 0, out);
+            push_attributes(batch, i, 0, ExtraLayout::RingAzimuthRange, out);
         }
     }
 }
