@@ -10,5 +10,6 @@ mod peers;
 mod reference_pcd;
 mod support;
 
+mod compare;
 mod info;
 mod simulate;

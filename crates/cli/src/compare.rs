@@ -2,7 +2,7 @@
 //! cloud-to-scene (nearest surface of a simulated scene) distances of the
 //! points of cloud A, with optional rigid ICP alignment of A onto B first.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
@@ -47,7 +47,7 @@ pub struct CompareArgs {
     pub any_frame: bool,
 }
 
-fn frame_of(path: &PathBuf) -> Result<CloudFrame> {
+fn frame_of(path: &Path) -> Result<CloudFrame> {
     Ok(CloudReader::open(path)
         .with_context(|| format!("{}", path.display()))?
         .info()

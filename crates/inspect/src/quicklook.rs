@@ -1,7 +1,8 @@
 //! A top-down raster of a cloud (x right = east, y up = north): each pixel
 //! holds the highest z of its points (for height) or the mean of the chosen
-//! dimension, coloured by viridis over the 1st–99th percentile of the
-//! filled pixels, on a dark background, with a legend bar (top = high), a
+//! dimension, coloured by viridis over the 0.1th–99.9th percentile of the
+//! filled pixels (their minimum and maximum when those percentiles are
+//! equal), on a dark background, with a legend bar (top = high), a
 //! scale bar of a round length and, when given, the trajectory as a line.
 
 use std::io::BufWriter;
@@ -189,8 +190,9 @@ pub struct Quicklook {
     pub pixel_m: f64,
     /// World x of the map's left edge and y of its top edge, metres.
     pub top_left_m: [f64; 2],
-    /// The values at the bottom and top of the legend (1st and 99th
-    /// percentile of the filled pixels), in the dimension's unit.
+    /// The values at the bottom and top of the legend (0.1th and 99.9th
+    /// percentile of the filled pixels, or their extremes when those are
+    /// equal), in the dimension's unit.
     pub value_range: [f64; 2],
     /// The legend's colour bar (top = high).
     pub legend: PixelRect,
@@ -460,10 +462,16 @@ pub fn render_quicklook(path: &Path, options: &QuicklookOptions) -> Result<Quick
         .map(|(v, _)| *v)
         .collect();
     filled.sort_unstable_by(f64::total_cmp);
-    let value_range = if filled.is_empty() {
-        [0.0, 0.0]
-    } else {
-        [percentile(&filled, 0.01), percentile(&filled, 0.99)]
+    let value_range = match (filled.first(), filled.last()) {
+        (Some(&lo), Some(&hi)) => {
+            let robust = [percentile(&filled, 0.001), percentile(&filled, 0.999)];
+            if robust[1] > robust[0] {
+                robust
+            } else {
+                [lo, hi]
+            }
+        }
+        _ => [0.0, 0.0],
     };
     let colour_of = |v: f64| {
         let (lo, hi) = (value_range[0], value_range[1]);

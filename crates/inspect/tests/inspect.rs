@@ -344,3 +344,77 @@ fn the_bitmap_font_renders_every_digit_distinctly() {
     font::render("8", 3, 4, 1, |x, y| pixels.push((x, y)));
     assert!(pixels.contains(&(4, 4)) && pixels.contains(&(3, 5)) && !pixels.contains(&(3, 4)));
 }
+
+/// One Extra Bytes VLR descriptor (LAS 1.4 R15 table 24), 192 bytes.
+fn descriptor(data_type: u8, name: &str, scale_offset: Option<(f64, f64)>) -> Vec<u8> {
+    let mut d = vec![0u8; 192];
+    d[2] = data_type;
+    d[4..4 + name.len()].copy_from_slice(name.as_bytes());
+    if let Some((scale, offset)) = scale_offset {
+        d[3] = 0x18;
+        d[112..120].copy_from_slice(&scale.to_le_bytes());
+        d[136..144].copy_from_slice(&offset.to_le_bytes());
+    }
+    d
+}
+
+#[test]
+fn named_extra_bytes_are_read_by_their_descriptors() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("extra.las");
+    let mut builder = las::Builder::from((1, 4));
+    let mut format = las::point::Format::new(6).unwrap();
+    format.extra_bytes = 2 + 4 + 2; // ring u16, range f32, temperature i16 scaled
+    builder.point_format = format;
+    let mut vlr_data = descriptor(3, "ring", None);
+    vlr_data.extend(descriptor(9, "range", None));
+    vlr_data.extend(descriptor(4, "temperature", Some((0.01, 20.0))));
+    builder.vlrs.push(las::Vlr {
+        user_id: "LASF_Spec".into(),
+        record_id: 4,
+        description: "extra bytes".into(),
+        data: vlr_data,
+    });
+    let header = builder.into_header().unwrap();
+    let mut writer = las::Writer::from_path(&path, header).unwrap();
+    for i in 0..3u16 {
+        let mut extra = Vec::new();
+        extra.extend((i + 7).to_le_bytes());
+        extra.extend((f32::from(i) * 1.5 + 2.0).to_le_bytes());
+        extra.extend((-(i as i16) * 100).to_le_bytes());
+        writer
+            .write_point(las::Point {
+                x: f64::from(i),
+                gps_time: Some(0.0),
+                return_number: 1,
+                number_of_returns: 1,
+                extra_bytes: extra,
+                ..Default::default()
+            })
+            .unwrap();
+    }
+    writer.close().unwrap();
+
+    let reader = inspect::CloudReader::open(&path).unwrap();
+    let names: Vec<&str> = reader
+        .info()
+        .extra
+        .iter()
+        .map(|f| f.name.as_str())
+        .collect();
+    assert_eq!(names, ["ring", "range", "temperature"]);
+    let (mut xyz, mut values) = (Vec::new(), Vec::new());
+    let mut read = |name: &str| {
+        let mut r = inspect::CloudReader::open(&path).unwrap();
+        let d = r.dimension(name).unwrap();
+        r.read_with(10, &d, &mut xyz, &mut values).unwrap();
+        values.clone()
+    };
+    assert_eq!(read("ring"), [7.0, 8.0, 9.0]);
+    assert_eq!(read("range"), [2.0, 3.5, 5.0]);
+    let t = read("temperature");
+    for (got, want) in t.iter().zip([20.0, 19.0, 18.0]) {
+        assert!((got - want).abs() < 1e-12, "{got}");
+    }
+    assert!(reader.dimension("colour").is_err());
+}
