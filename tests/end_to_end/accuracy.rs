@@ -245,3 +245,69 @@ fn free_running_clocks_are_recovered_by_host_clock_synchronisation() {
         assert!(points.is_empty() || rms > 10.0 * a.rms_to_surface_mm.max(0.1) * 1e-3);
     }
 }
+
+#[test]
+fn laspy_reads_the_utm_cloud_with_its_crs_and_gps_times() {
+    let Some(python) =
+        crate::support::peer_python("laspy_reads_the_utm_cloud_with_its_crs_and_gps_times")
+    else {
+        return;
+    };
+    let dir = temp_dir();
+    let sim = dir.path();
+    let scene = fixture("scenes/short_straight.toml");
+    json_stdout(&run(&[
+        "simulate",
+        scene.to_str().unwrap(),
+        "-o",
+        sim.to_str().unwrap(),
+        "--json",
+    ]));
+    let rig = sim.join("rig-utm.toml");
+    let text = std::fs::read_to_string(sim.join("rig.toml"))
+        .unwrap()
+        .replace("crs = \"enu\"", "crs = \"utm\"");
+    std::fs::write(&rig, text).unwrap();
+    let out = sim.join("utm.laz");
+    let session = sim.join("session.mcap");
+    let s = json_stdout(&run(&[
+        "convert",
+        "--rig",
+        rig.to_str().unwrap(),
+        "--session",
+        session.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--json",
+    ]));
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../tests/python/describe_cloud.py"
+    );
+    let r = std::process::Command::new(&python)
+        .arg(script)
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let d: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert_eq!(d["version"], "1.4");
+    assert_eq!(d["point_format"], 6);
+    assert_eq!(d["points"], s["points_out"]);
+    // Global encoding: adjusted standard GPS time (bit 0) and WKT (bit 4).
+    assert_eq!(d["global_encoding"].as_u64().unwrap() & 0x11, 0x11);
+    assert_eq!(d["epsg"], 32633, "{d}");
+    let (a, b) = (
+        d["gps_time"][0].as_f64().unwrap(),
+        d["gps_time"][1].as_f64().unwrap(),
+    );
+    let (sa, sb) = (
+        s["time"]["points_gps_s"][0].as_f64().unwrap(),
+        s["time"]["points_gps_s"][1].as_f64().unwrap(),
+    );
+    assert!(
+        a + 1.0e9 >= sa - 1e-6 && b + 1.0e9 <= sb + 1e-6,
+        "{a} {b} vs {sa} {sb}"
+    );
+    assert_eq!(d["extra_dimensions"], serde_json::json!(["ring", "range"]));
+}
