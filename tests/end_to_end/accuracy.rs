@@ -72,18 +72,41 @@ fn measure(dir: &std::path::Path, cloud: &std::path::Path, time_tolerance_s: f64
     }
 }
 
+/// `simulate SCENE -o DIR --json`, checked to succeed.
+fn simulate_into(scene: &std::path::Path, dir: &std::path::Path) {
+    json_stdout(&run(&[
+        "simulate",
+        scene.to_str().unwrap(),
+        "-o",
+        dir.to_str().unwrap(),
+        "--json",
+    ]));
+}
+
+/// `convert --rig RIG --session SESSION -o OUT --json`.
+fn convert_session(
+    rig: &std::path::Path,
+    session: &std::path::Path,
+    out: &std::path::Path,
+) -> std::process::Output {
+    run(&[
+        "convert",
+        "--rig",
+        rig.to_str().unwrap(),
+        "--session",
+        session.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--json",
+    ])
+}
+
 #[test]
 fn noise_free_figure_eight_georeferences_to_the_format_floor() {
     let dir = temp_dir();
     let sim = dir.path();
     let scene = fixture("scenes/rover_figure8.toml");
-    json_stdout(&run(&[
-        "simulate",
-        scene.to_str().unwrap(),
-        "-o",
-        sim.to_str().unwrap(),
-        "--json",
-    ]));
+    simulate_into(&scene, sim);
     let rig = sim.join("rig.toml");
     for (name, inputs) in [
         (
@@ -148,13 +171,7 @@ fn free_running_clocks_are_recovered_by_host_clock_synchronisation() {
     let dir = temp_dir();
     let sim = dir.path();
     let scene = fixture("scenes/rover_figure8_host_clocks.toml");
-    json_stdout(&run(&[
-        "simulate",
-        scene.to_str().unwrap(),
-        "-o",
-        sim.to_str().unwrap(),
-        "--json",
-    ]));
+    simulate_into(&scene, sim);
     let rig = sim.join("rig.toml");
     assert!(
         std::fs::read_to_string(&rig)
@@ -163,16 +180,7 @@ fn free_running_clocks_are_recovered_by_host_clock_synchronisation() {
     );
     let out = sim.join("host.las");
     let session = sim.join("session.mcap");
-    let s = json_stdout(&run(&[
-        "convert",
-        "--rig",
-        rig.to_str().unwrap(),
-        "--session",
-        session.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--json",
-    ]));
+    let s = json_stdout(&convert_session(&rig, &session, &out));
     assert_eq!(s["time"]["lidar_hour_from"], "host-clock");
     let clocks = s["time"]["host_clock_sync"].as_array().unwrap();
     assert_eq!(clocks.len(), 3, "{s}");
@@ -211,16 +219,7 @@ fn free_running_clocks_are_recovered_by_host_clock_synchronisation() {
         .replace("\"host\"", "\"gps\"");
     std::fs::write(&gps_rig, text).unwrap();
     let wrong = sim.join("gps.las");
-    let r = run(&[
-        "convert",
-        "--rig",
-        gps_rig.to_str().unwrap(),
-        "--session",
-        session.to_str().unwrap(),
-        "-o",
-        wrong.to_str().unwrap(),
-        "--json",
-    ]);
+    let r = convert_session(&gps_rig, &session, &wrong);
     if r.status.success() && wrong.exists() {
         let (_, points) = read_cloud(&wrong);
         let world = Scene::load(sim.join("scene.toml"))
@@ -256,13 +255,7 @@ fn laspy_reads_the_utm_cloud_with_its_crs_and_gps_times() {
     let dir = temp_dir();
     let sim = dir.path();
     let scene = fixture("scenes/short_straight.toml");
-    json_stdout(&run(&[
-        "simulate",
-        scene.to_str().unwrap(),
-        "-o",
-        sim.to_str().unwrap(),
-        "--json",
-    ]));
+    simulate_into(&scene, sim);
     let rig = sim.join("rig-utm.toml");
     let text = std::fs::read_to_string(sim.join("rig.toml"))
         .unwrap()
@@ -270,16 +263,7 @@ fn laspy_reads_the_utm_cloud_with_its_crs_and_gps_times() {
     std::fs::write(&rig, text).unwrap();
     let out = sim.join("utm.laz");
     let session = sim.join("session.mcap");
-    let s = json_stdout(&run(&[
-        "convert",
-        "--rig",
-        rig.to_str().unwrap(),
-        "--session",
-        session.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "--json",
-    ]));
+    let s = json_stdout(&convert_session(&rig, &session, &out));
     let script = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../tests/python/describe_cloud.py"
