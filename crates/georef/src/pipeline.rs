@@ -360,11 +360,19 @@ pub fn push_attributes(
     });
     out.user_data.push(batch.ring[i].min(255) as u8);
     out.point_source_id.push(point_source_id);
-    out.extra.extend_from_slice(&batch.ring[i].to_le_bytes());
-    if layout == ExtraLayout::RingAzimuthRange {
-        out.extra.extend_from_slice(&azimuth.to_le_bytes());
+    let ring = batch.ring[i].to_le_bytes();
+    let range = batch.range_m[i].to_le_bytes();
+    match layout {
+        ExtraLayout::RingRange => out
+            .extra
+            .extend_from_slice(&[ring[0], ring[1], range[0], range[1], range[2], range[3]]),
+        ExtraLayout::RingAzimuthRange => {
+            let a = azimuth.to_le_bytes();
+            out.extra.extend_from_slice(&[
+                ring[0], ring[1], a[0], a[1], a[2], a[3], range[0], range[1], range[2], range[3],
+            ])
+        }
     }
-    out.extra.extend_from_slice(&batch.range_m[i].to_le_bytes());
 }
 
 /// Reserves room in `out` for `n` more points.

@@ -472,22 +472,39 @@ impl PositionInterval {
 
 /// sin and cos of x; a Taylor polynomial (error < 1e-17) for |x| ≤ 1/8, the
 /// usual case (half the rotation between two attitude samples), else libm.
+/// Nested Horner forms with reciprocal constants (multiplications, no
+/// divisions in the chain); a shorter one for |x| ≤ 1/64 (the common case at
+/// 100 Hz and more), whose first omitted terms are below 1e-21.
 #[inline(always)]
 fn sin_cos_small(x: f64) -> (f64, f64) {
-    if x.abs() <= 0.125 {
-        let x2 = x * x;
+    const I2: f64 = 1.0 / 2.0;
+    const I6: f64 = 1.0 / 6.0;
+    const I12: f64 = 1.0 / 12.0;
+    const I20: f64 = 1.0 / 20.0;
+    const I30: f64 = 1.0 / 30.0;
+    const I42: f64 = 1.0 / 42.0;
+    const I56: f64 = 1.0 / 56.0;
+    const I72: f64 = 1.0 / 72.0;
+    const I90: f64 = 1.0 / 90.0;
+    const I110: f64 = 1.0 / 110.0;
+    const I132: f64 = 1.0 / 132.0;
+    let ax = x.abs();
+    let x2 = x * x;
+    if ax <= 1.0 / 64.0 {
+        let s = x * (1.0 - x2 * I6 * (1.0 - x2 * I20 * (1.0 - x2 * I42)));
+        let c = 1.0 - x2 * I2 * (1.0 - x2 * I12 * (1.0 - x2 * I30 * (1.0 - x2 * I56)));
+        (s, c)
+    } else if ax <= 0.125 {
         let s = x
             * (1.0
-                - x2 / 6.0
-                    * (1.0
-                        - x2 / 20.0 * (1.0 - x2 / 42.0 * (1.0 - x2 / 72.0 * (1.0 - x2 / 110.0)))));
+                - x2 * I6
+                    * (1.0 - x2 * I20 * (1.0 - x2 * I42 * (1.0 - x2 * I72 * (1.0 - x2 * I110)))));
         let c = 1.0
-            - x2 / 2.0
+            - x2 * I2
                 * (1.0
-                    - x2 / 12.0
+                    - x2 * I12
                         * (1.0
-                            - x2 / 30.0
-                                * (1.0 - x2 / 56.0 * (1.0 - x2 / 90.0 * (1.0 - x2 / 132.0)))));
+                            - x2 * I30 * (1.0 - x2 * I56 * (1.0 - x2 * I90 * (1.0 - x2 * I132)))));
         (s, c)
     } else {
         x.sin_cos()
@@ -989,8 +1006,8 @@ mod tests {
 
     #[test]
     fn small_angle_sin_cos_matches_libm() {
-        for i in -1000..=1000 {
-            let x = 0.125 * i as f64 / 1000.0;
+        for i in -4000..=4000 {
+            let x = 0.125 * i as f64 / 4000.0;
             let (s, c) = sin_cos_small(x);
             assert!(
                 (s - x.sin()).abs() <= 2.0 * f64::EPSILON * x.abs().max(1e-300),
