@@ -10,6 +10,7 @@
 #![deny(unsafe_code, missing_docs)]
 
 pub mod error;
+mod framing;
 pub mod records;
 pub mod stats;
 pub mod time;

@@ -35,6 +35,7 @@
 //! ```
 
 use crate::error::{Error, Result};
+use crate::framing::Resync;
 use crate::records::{FixPosition, FixQuality, PositionFix, TimeBase, Timestamp};
 use crate::stats::{FramingStats, LogSummary};
 use crate::time::{days_from_civil, gps_from_unix, leap_seconds_at_unix};
@@ -89,12 +90,7 @@ pub fn checksum(text: &[u8]) -> u8 {
     text.iter().fold(0, |a, b| a ^ b)
 }
 
-enum Candidate<'a> {
-    Frame(Sentence<'a>, usize),
-    BadChecksum,
-    Incomplete,
-    NotAFrame,
-}
+type Candidate<'a> = crate::framing::Candidate<Sentence<'a>>;
 
 fn hex_digit(b: u8) -> Option<u8> {
     (b as char).to_digit(16).map(|d| d as u8)
@@ -163,30 +159,20 @@ fn candidate(bytes: &[u8], pos: usize, index: u64) -> Candidate<'_> {
 /// except the `\r\n` (or `\n`) right after a sentence, which is part of it.
 #[derive(Debug, Clone)]
 pub struct Framer<'a> {
-    bytes: &'a [u8],
-    pos: usize,
-    skip_start: usize,
-    tail_start: Option<usize>,
-    stats: FramingStats,
-    done: bool,
+    scan: Resync<'a>,
 }
 
 impl<'a> Framer<'a> {
     /// A framer over a whole stream.
     pub fn new(bytes: &'a [u8]) -> Self {
         Framer {
-            bytes,
-            pos: 0,
-            skip_start: 0,
-            tail_start: None,
-            stats: FramingStats::default(),
-            done: false,
+            scan: Resync::new(bytes),
         }
     }
 
     /// Counts so far (final once iteration has ended).
     pub fn stats(&self) -> FramingStats {
-        self.stats
+        self.scan.stats()
     }
 }
 
@@ -194,47 +180,7 @@ impl<'a> Iterator for Framer<'a> {
     type Item = Sentence<'a>;
 
     fn next(&mut self) -> Option<Sentence<'a>> {
-        while self.pos < self.bytes.len() {
-            let Some(found) = self.bytes[self.pos..]
-                .iter()
-                .position(|&b| b == b'$' || b == b'!')
-            else {
-                self.pos = self.bytes.len();
-                break;
-            };
-            self.pos += found;
-            match candidate(self.bytes, self.pos, self.stats.frames) {
-                Candidate::Frame(s, len) => {
-                    self.tail_start = None;
-                    self.stats.skipped_bytes += (self.pos - self.skip_start) as u64;
-                    self.stats.frames += 1;
-                    self.pos += len;
-                    self.skip_start = self.pos;
-                    return Some(s);
-                }
-                Candidate::BadChecksum => {
-                    self.stats.bad_checksums += 1;
-                    self.pos += 1;
-                }
-                Candidate::Incomplete => {
-                    self.tail_start.get_or_insert(self.pos);
-                    self.pos += 1;
-                }
-                Candidate::NotAFrame => self.pos += 1,
-            }
-        }
-        if !self.done {
-            self.done = true;
-            let len = self.bytes.len();
-            match self.tail_start {
-                Some(t) if t >= self.skip_start => {
-                    self.stats.skipped_bytes += (t - self.skip_start) as u64;
-                    self.stats.truncated_tail_bytes += (len - t) as u64;
-                }
-                _ => self.stats.skipped_bytes += len.saturating_sub(self.skip_start) as u64,
-            }
-        }
-        None
+        self.scan.next_frame(|b| b == b'$' || b == b'!', candidate)
     }
 }
 

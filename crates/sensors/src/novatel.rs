@@ -50,6 +50,7 @@
 use nalgebra::Vector3;
 
 use crate::error::{Error, Result};
+use crate::framing::Resync;
 use crate::records::{
     AttitudeSample, FixPosition, FixQuality, PositionFix, TimeBase, Timestamp,
     attitude_from_ned_frd_euler, ned_frd_euler_from_attitude,
@@ -258,12 +259,7 @@ pub struct Message<'a> {
     pub raw: &'a [u8],
 }
 
-enum Candidate<'a> {
-    Frame(Message<'a>, usize),
-    BadCrc,
-    Incomplete,
-    NotAFrame,
-}
+type Candidate<'a> = crate::framing::Candidate<Message<'a>>;
 
 fn le_u16(b: &[u8], at: usize) -> Option<u16> {
     Some(u16::from_le_bytes(
@@ -318,7 +314,7 @@ fn binary_candidate(bytes: &[u8], pos: usize) -> Candidate<'_> {
     }
     let stored = le_u32(rest, header_len + body_len).unwrap_or(0);
     if crc32(&rest[..header_len + body_len]) != stored {
-        return Candidate::BadCrc;
+        return Candidate::BadChecksum;
     }
     let h = &rest[..header_len];
     let header = if short {
@@ -429,7 +425,7 @@ fn ascii_candidate(bytes: &[u8], pos: usize) -> Candidate<'_> {
     };
     let text = &rest[1..star];
     if crc32(text) != stored {
-        return Candidate::BadCrc;
+        return Candidate::BadChecksum;
     }
     // All bytes are printable ASCII, so this cannot fail.
     let Ok(text) = std::str::from_utf8(text) else {
@@ -462,45 +458,20 @@ fn ascii_candidate(bytes: &[u8], pos: usize) -> Candidate<'_> {
 /// [`Framer::stats`] is complete once the iterator has returned `None`.
 #[derive(Debug, Clone)]
 pub struct Framer<'a> {
-    bytes: &'a [u8],
-    pos: usize,
-    skip_start: usize,
-    tail_start: Option<usize>,
-    stats: FramingStats,
-    done: bool,
+    scan: Resync<'a>,
 }
 
 impl<'a> Framer<'a> {
     /// A framer over a whole stream.
     pub fn new(bytes: &'a [u8]) -> Self {
         Framer {
-            bytes,
-            pos: 0,
-            skip_start: 0,
-            tail_start: None,
-            stats: FramingStats::default(),
-            done: false,
+            scan: Resync::new(bytes),
         }
     }
 
     /// Counts so far (final once iteration has ended).
     pub fn stats(&self) -> FramingStats {
-        self.stats
-    }
-
-    fn finish(&mut self) {
-        if self.done {
-            return;
-        }
-        self.done = true;
-        let len = self.bytes.len();
-        match self.tail_start {
-            Some(t) if t >= self.skip_start => {
-                self.stats.skipped_bytes += (t - self.skip_start) as u64;
-                self.stats.truncated_tail_bytes += (len - t) as u64;
-            }
-            _ => self.stats.skipped_bytes += (len - self.skip_start.min(len)) as u64,
-        }
+        self.scan.stats()
     }
 }
 
@@ -508,42 +479,16 @@ impl<'a> Iterator for Framer<'a> {
     type Item = Message<'a>;
 
     fn next(&mut self) -> Option<Message<'a>> {
-        while self.pos < self.bytes.len() {
-            let Some(found) = self.bytes[self.pos..]
-                .iter()
-                .position(|&b| b == 0xAA || b == b'#')
-            else {
-                self.pos = self.bytes.len();
-                break;
-            };
-            self.pos += found;
-            let candidate = if self.bytes[self.pos] == b'#' {
-                ascii_candidate(self.bytes, self.pos)
-            } else {
-                binary_candidate(self.bytes, self.pos)
-            };
-            match candidate {
-                Candidate::Frame(msg, len) => {
-                    self.tail_start = None;
-                    self.stats.skipped_bytes += (self.pos - self.skip_start) as u64;
-                    self.stats.frames += 1;
-                    self.pos += len;
-                    self.skip_start = self.pos;
-                    return Some(msg);
+        self.scan.next_frame(
+            |b| b == 0xAA || b == b'#',
+            |bytes, pos, _| {
+                if bytes[pos] == b'#' {
+                    ascii_candidate(bytes, pos)
+                } else {
+                    binary_candidate(bytes, pos)
                 }
-                Candidate::BadCrc => {
-                    self.stats.bad_checksums += 1;
-                    self.pos += 1;
-                }
-                Candidate::Incomplete => {
-                    self.tail_start.get_or_insert(self.pos);
-                    self.pos += 1;
-                }
-                Candidate::NotAFrame => self.pos += 1,
-            }
-        }
-        self.finish();
-        None
+            },
+        )
     }
 }
 
