@@ -2,14 +2,16 @@
 //! validation, scaling, packing, header statistics, (LAZ: compression) and
 //! the file itself, 1 M points per iteration in pipeline-sized slabs (256
 //! VLP-16 packets = 98 304 points), with the pipeline's extra bytes `ring`,
-//! `azimuth`, `range`.
+//! `azimuth`, `range`. `packed/*` is the writer thread's part alone in the
+//! pipeline: slabs already packed by a `RecordPacker` (as the parallel
+//! stages do), merged and written by `CloudWriter::write_packed`.
 //!
 //! Run: `cargo bench -p lidar-georef-benches --bench las_write`
 use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use georef::las_output::{CloudOptions, CloudPoints, CloudWriter};
+use georef::las_output::{CloudOptions, CloudPoints, CloudWriter, PackedSlab, RecordPacker};
 
 const POINTS: usize = 1_000_000;
 const SLAB: usize = 256 * 384;
@@ -100,7 +102,44 @@ fn write_cloud(c: &mut Criterion) {
             });
         }
     }
+    let packed: Vec<PackedSlab> = slabs.iter().map(|s| pack(&options, s)).collect();
+    if let Some(dir) = memory.as_ref().map(|d| d.path()) {
+        for name in ["cloud.las", "cloud.laz"] {
+            let path = dir.join(name);
+            group.bench_function(format!("packed/tmpfs/{name}"), |b| {
+                b.iter(|| {
+                    let mut writer = CloudWriter::create(&path, options.clone()).expect("create");
+                    for slab in &packed {
+                        writer.write_packed(black_box(slab)).expect("write");
+                    }
+                    black_box(writer.finish().expect("finish"))
+                })
+            });
+        }
+    }
     group.finish();
+}
+
+/// Packs a column slab point by point, as the pipeline's stages do.
+fn pack(options: &CloudOptions, points: &CloudPoints) -> PackedSlab {
+    let packer = RecordPacker::new(options);
+    let el = packer.extra_len();
+    let mut slab = packer.slab(points.len());
+    for i in 0..points.len() {
+        let fields = georef::las_output::PointFields {
+            time_s: points.time_s[i],
+            intensity: points.intensity[i],
+            return_number: points.return_number[i],
+            number_of_returns: points.number_of_returns[i],
+            classification: points.classification[i],
+            scan_angle_deg: points.scan_angle_deg[i],
+            user_data: points.user_data[i],
+            point_source_id: points.point_source_id[i],
+        };
+        let xyz = [points.x[i], points.y[i], points.z[i]];
+        packer.push(&mut slab, xyz, &fields, &points.extra[i * el..(i + 1) * el]);
+    }
+    slab
 }
 
 criterion_group!(benches, write_cloud);

@@ -24,7 +24,7 @@ use crate::capture_scan::CaptureScan;
 use crate::clock_sync::SyncConfig;
 use crate::error::{Error, Result};
 use crate::geodesy::{Geodetic, LocalTangentPlane, UtmZone, ZoneRule};
-use crate::las_output::{CloudOptions, CloudPoints, CloudSummary, LasTime};
+use crate::las_output::{CloudOptions, CloudSummary, LasTime, PackedSlab, RecordPacker};
 use crate::navigation::Navigation;
 use crate::pipeline::{self, ExtraLayout, PacketClock, PointStage, StageDrops};
 use crate::rig::{ClockSource, LidarModel, OutputCrs, Rig};
@@ -211,8 +211,14 @@ pub struct GeorefStage<'a> {
 }
 
 impl PointStage for GeorefStage<'_> {
-    fn process(&self, batch: &PointBatch, out: &mut CloudPoints, drops: &mut StageDrops) {
-        pipeline::reserve(out, batch.len());
+    fn process(
+        &self,
+        batch: &PointBatch,
+        packer: &RecordPacker,
+        out: &mut PackedSlab,
+        drops: &mut StageDrops,
+    ) {
+        packer.reserve(out, batch.len());
         let mut cursor = self.track.cursor();
         for i in 0..batch.len() {
             let p_lidar = Vector3::new(
@@ -241,10 +247,15 @@ impl PointStage for GeorefStage<'_> {
                 drops[DROP_OUTSIDE] += 1;
                 continue;
             };
-            out.x.push(xyz[0]);
-            out.y.push(xyz[1]);
-            out.z.push(xyz[2]);
-            pipeline::push_attributes(batch, i, self.point_source_id, ExtraLayout::RingRange, out);
+            pipeline::pack_point(
+                packer,
+                batch,
+                i,
+                xyz,
+                self.point_source_id,
+                ExtraLayout::RingRange,
+                out,
+            );
         }
     }
 }

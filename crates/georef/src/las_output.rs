@@ -243,11 +243,249 @@ impl Default for CloudStats {
 }
 
 /// Scale, offset and time shift of the packed records.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct Packing {
     scale: [f64; 3],
     offset: [f64; 3],
     time_offset: f64,
+}
+
+impl Packing {
+    fn of(options: &CloudOptions) -> Packing {
+        Packing {
+            scale: options.scale,
+            offset: options.offset,
+            time_offset: match options.time {
+                LasTime::AdjustedStandardGps => 1.0e9,
+                LasTime::WeekOrRelative => 0.0,
+            },
+        }
+    }
+}
+
+/// The LAS fields of one point other than its coordinates and extra bytes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointFields {
+    /// Time, seconds in the scale chosen by [`CloudOptions::time`] (GPS
+    /// seconds for adjusted standard time: the packer subtracts 1e9).
+    pub time_s: f64,
+    /// Intensity, 16-bit normalised (8-bit reflectivity × 256).
+    pub intensity: u16,
+    /// Return number, 1-based (low 4 bits kept).
+    pub return_number: u8,
+    /// Number of returns of the pulse.
+    pub number_of_returns: u8,
+    /// ASPRS classification (0 = never classified).
+    pub classification: u8,
+    /// Scan angle, degrees (stored in 0.006° units, clamped to ±180°).
+    pub scan_angle_deg: f32,
+    /// User data byte.
+    pub user_data: u8,
+    /// Point source id.
+    pub point_source_id: u16,
+}
+
+/// Why a point could not be packed into a [`PackedSlab`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum SlabFault {
+    /// A coordinate does not fit an i32 after scale and offset: the point's
+    /// index in the slab, the axis (0 = x) and the coordinate, metres.
+    OutOfRange {
+        index: usize,
+        axis: usize,
+        value: f64,
+    },
+    /// A point came with `got` extra bytes instead of the packer's length.
+    ExtraLength { index: usize, got: usize },
+}
+
+/// Packed point format 6 records (30 bytes, then the extra bytes, each),
+/// ready for [`CloudWriter::write_packed`], with the header statistics of
+/// its points: built in parallel by a [`RecordPacker`], written in order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PackedSlab {
+    /// The records, back to back.
+    bytes: Vec<u8>,
+    /// Bytes per record of the packer that made the slab (the point count
+    /// is derived from it: a second counter next to the length would be
+    /// updated in one vector store that the next point's length load cannot
+    /// forward from).
+    record_len: usize,
+    /// Points by return number 0..=15.
+    by_return: [u64; 16],
+    /// Minimum stored integer x y z.
+    min: [i32; 3],
+    /// Maximum stored integer x y z.
+    max: [i32; 3],
+    /// Scale, offset and time shift of the packer that made the slab.
+    packing: Packing,
+    /// The first point that could not be packed: the slab is not writable.
+    fault: Option<SlabFault>,
+}
+
+impl PackedSlab {
+    /// Number of points packed.
+    pub fn len(&self) -> usize {
+        self.bytes.len() / self.record_len.max(1)
+    }
+
+    /// Whether no point is packed.
+    pub fn is_empty(&self) -> bool {
+        self.bytes.is_empty()
+    }
+
+    /// The packed records (point format 6 and extra bytes, little endian).
+    pub fn bytes(&self) -> &[u8] {
+        &self.bytes
+    }
+
+    /// Removes all points and any fault, keeping the allocation.
+    pub fn clear(&mut self) {
+        self.bytes.clear();
+        self.by_return = [0; 16];
+        self.min = [i32::MAX; 3];
+        self.max = [i32::MIN; 3];
+        self.fault = None;
+    }
+}
+
+/// Packs points one at a time into [`PackedSlab`]s, with the scale, offset,
+/// time shift and extra-bytes length of one cloud's [`CloudOptions`]; shared
+/// by the parallel tasks (it holds no state of its own).
+///
+/// ```
+/// use georef::las_output::{CloudOptions, PointFields, RecordPacker};
+/// let options = CloudOptions { extra: vec![], ..CloudOptions::default() };
+/// let packer = RecordPacker::new(&options);
+/// let mut slab = packer.slab(1);
+/// let fields = PointFields {
+///     time_s: 1.3e9, intensity: 256, return_number: 1, number_of_returns: 1,
+///     classification: 0, scan_angle_deg: 0.0, user_data: 0, point_source_id: 0,
+/// };
+/// packer.push(&mut slab, [1.0, 2.0, 3.0], &fields, &[]);
+/// assert_eq!(slab.len(), 1);
+/// assert_eq!(&slab.bytes()[0..4], &1000i32.to_le_bytes()); // 1 m at 1 mm
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RecordPacker {
+    packing: Packing,
+    /// 1 / scale, x y z (NaN when not a normal number: division only).
+    inverse_scale: [f64; 3],
+    extra_len: usize,
+}
+
+impl RecordPacker {
+    /// The packer of a cloud written with `options`.
+    pub fn new(options: &CloudOptions) -> RecordPacker {
+        let packing = Packing::of(options);
+        RecordPacker {
+            packing,
+            inverse_scale: packing.scale.map(|s| {
+                let inverse = 1.0 / s;
+                if s.is_normal() && inverse.is_normal() {
+                    inverse
+                } else {
+                    f64::NAN
+                }
+            }),
+            extra_len: options.extra.iter().map(|d| d.kind.size()).sum(),
+        }
+    }
+
+    /// Extra bytes per point.
+    pub fn extra_len(&self) -> usize {
+        self.extra_len
+    }
+
+    /// Bytes per record (30 + extra bytes).
+    pub fn record_len(&self) -> usize {
+        FORMAT6_RECORD_LEN + self.extra_len
+    }
+
+    /// An empty slab for this packer, with room for `points` points.
+    pub fn slab(&self, points: usize) -> PackedSlab {
+        PackedSlab {
+            bytes: Vec::with_capacity(points.saturating_mul(self.record_len())),
+            record_len: self.record_len(),
+            by_return: [0; 16],
+            min: [i32::MAX; 3],
+            max: [i32::MIN; 3],
+            packing: self.packing,
+            fault: None,
+        }
+    }
+
+    /// Reserves room in `slab` for `points` more points.
+    pub fn reserve(&self, slab: &mut PackedSlab, points: usize) {
+        slab.bytes.reserve(points.saturating_mul(self.record_len()));
+    }
+
+    /// Packs one point: `xyz` in metres (scaled by the cloud's scale and
+    /// offset, rounded half away from zero), `fields`, and `extra` (exactly
+    /// [`RecordPacker::extra_len`] bytes). A coordinate that does not fit an
+    /// i32, or extra bytes of another length, leave the point out and mark
+    /// the slab faulty: [`CloudWriter::write_packed`] then refuses it, naming
+    /// the first such point.
+    #[inline(always)]
+    pub fn push(&self, slab: &mut PackedSlab, xyz: [f64; 3], fields: &PointFields, extra: &[u8]) {
+        let Packing {
+            scale,
+            offset,
+            time_offset,
+        } = self.packing;
+        if extra.len() != self.extra_len {
+            slab.fault.get_or_insert(SlabFault::ExtraLength {
+                index: slab.len(),
+                got: extra.len(),
+            });
+            return;
+        }
+        let mut units = [0i32; 3];
+        for axis in 0..3 {
+            let v = xyz[axis] - offset[axis];
+            match round_to_i32(quotient_for_rounding(
+                v,
+                scale[axis],
+                self.inverse_scale[axis],
+            )) {
+                Some(u) => units[axis] = u,
+                None => {
+                    slab.fault.get_or_insert(SlabFault::OutOfRange {
+                        index: slab.len(),
+                        axis,
+                        value: xyz[axis],
+                    });
+                    return;
+                }
+            }
+        }
+        for axis in 0..3 {
+            slab.min[axis] = slab.min[axis].min(units[axis]);
+            slab.max[axis] = slab.max[axis].max(units[axis]);
+        }
+        let returns = fields.return_number & 0x0F;
+        slab.by_return[usize::from(returns)] += 1;
+        // 0.006° units, clamped to ±180°; NaN stores 0.
+        let angle = round_to_i32(
+            quotient_for_rounding(f64::from(fields.scan_angle_deg), 0.006, 1.0 / 0.006)
+                .clamp(-30_000.0, 30_000.0),
+        )
+        .unwrap_or(0) as i16;
+        let mut r = [0u8; FORMAT6_RECORD_LEN];
+        r[0..4].copy_from_slice(&units[0].to_le_bytes());
+        r[4..8].copy_from_slice(&units[1].to_le_bytes());
+        r[8..12].copy_from_slice(&units[2].to_le_bytes());
+        r[12..14].copy_from_slice(&fields.intensity.to_le_bytes());
+        r[14] = returns | (fields.number_of_returns << 4);
+        // r[15]: classification flags, scanner channel, scan direction, edge: 0.
+        r[16] = fields.classification;
+        r[17] = fields.user_data;
+        r[18..20].copy_from_slice(&angle.to_le_bytes());
+        r[20..22].copy_from_slice(&fields.point_source_id.to_le_bytes());
+        r[22..30].copy_from_slice(&(fields.time_s - time_offset).to_le_bytes());
+        slab.bytes.extend_from_slice(&r);
+        slab.bytes.extend_from_slice(extra);
+    }
 }
 
 /// A compressed LAZ job: the bytes of whole chunks, or what went wrong.
@@ -294,8 +532,10 @@ pub struct CloudWriter {
     header: raw::Header,
     /// Extended VLRs (a WKT longer than a VLR holds), written after the points.
     evlrs: Vec<raw::Vlr>,
-    packing: Packing,
+    packer: RecordPacker,
     extra_len: usize,
+    /// Reused by [`CloudWriter::write`] to pack column slabs.
+    scratch: Option<PackedSlab>,
     /// Packed records not yet written (LAS) or not yet a full chunk (LAZ).
     pending: Vec<u8>,
     laz: Option<LazSink>,
@@ -433,15 +673,9 @@ impl CloudWriter {
             file: Some(file),
             header: raw_header,
             evlrs,
-            packing: Packing {
-                scale: options.scale,
-                offset: options.offset,
-                time_offset: match options.time {
-                    LasTime::AdjustedStandardGps => 1.0e9,
-                    LasTime::WeekOrRelative => 0.0,
-                },
-            },
+            packer: RecordPacker::new(&options),
             extra_len,
+            scratch: None,
             pending: Vec::with_capacity(pending_capacity),
             laz,
             stats: CloudStats::default(),
@@ -489,30 +723,117 @@ impl CloudWriter {
         if n == 0 {
             return Ok(());
         }
-        let before = self.pending.len();
-        let mut stats = self.stats;
-        let packed = match self.extra_len {
-            0 => pack::<0>(points, 0, &self.packing, &mut self.pending, &mut stats),
-            10 => pack::<10>(points, 10, &self.packing, &mut self.pending, &mut stats),
-            len => pack::<DYNAMIC>(points, len, &self.packing, &mut self.pending, &mut stats),
-        };
-        if let Err((i, axis, value)) = packed {
-            self.pending.truncate(before);
-            return Err(Error::CoordinateOutOfRange {
-                index: self.stats.points + i as u64,
-                axis: ["x", "y", "z"][axis],
-                value,
-                scale: self.packing.scale[axis],
-                offset: self.packing.offset[axis],
+        let packer = self.packer;
+        let el = self.extra_len;
+        let mut slab = self.scratch.take().unwrap_or_else(|| packer.slab(n));
+        slab.clear();
+        packer.reserve(&mut slab, n);
+        let columns = points
+            .x
+            .iter()
+            .zip(&points.y)
+            .zip(&points.z)
+            .zip(&points.time_s)
+            .zip(&points.intensity)
+            .zip(&points.return_number)
+            .zip(&points.number_of_returns)
+            .zip(&points.classification)
+            .zip(&points.scan_angle_deg)
+            .zip(&points.user_data)
+            .zip(&points.point_source_id);
+        for (i, columns) in columns.enumerate() {
+            let ((((((((((x, y), z), t), intensity), rn), nr), class), angle), user), source) =
+                columns;
+            let fields = PointFields {
+                time_s: *t,
+                intensity: *intensity,
+                return_number: *rn,
+                number_of_returns: *nr,
+                classification: *class,
+                scan_angle_deg: *angle,
+                user_data: *user,
+                point_source_id: *source,
+            };
+            let extra = if el == 0 {
+                &[][..]
+            } else {
+                &points.extra[i * el..i * el + el]
+            };
+            packer.push(&mut slab, [*x, *y, *z], &fields, extra);
+            if slab.fault.is_some() {
+                break;
+            }
+        }
+        let written = self.write_packed(&slab);
+        self.scratch = Some(slab);
+        written
+    }
+
+    /// Writes a slab packed by a [`RecordPacker`] made from this writer's
+    /// options: either every point of the slab is written, or none is and
+    /// the error names the first bad point by its index in the whole cloud.
+    pub fn write_packed(&mut self, slab: &PackedSlab) -> Result<()> {
+        match slab.fault {
+            Some(SlabFault::OutOfRange { index, axis, value }) => {
+                return Err(Error::CoordinateOutOfRange {
+                    index: self.stats.points + index as u64,
+                    axis: ["x", "y", "z"][axis],
+                    value,
+                    scale: self.packer.packing.scale[axis],
+                    offset: self.packer.packing.offset[axis],
+                });
+            }
+            Some(SlabFault::ExtraLength { index, got }) => {
+                return Err(Error::RigValue {
+                    key: "cloud extra bytes".into(),
+                    message: format!(
+                        "point {} has {got} extra bytes, the cloud {}",
+                        self.stats.points + index as u64,
+                        self.extra_len
+                    ),
+                });
+            }
+            None => {}
+        }
+        let record_len = self.packer.record_len();
+        if slab.packing != self.packer.packing
+            || slab.record_len != record_len
+            || !slab.bytes.len().is_multiple_of(record_len)
+        {
+            return Err(Error::RigValue {
+                key: "cloud slab".into(),
+                message: format!(
+                    "a slab of {} points in {} bytes was packed for another cloud \
+                     ({record_len}-byte records)",
+                    slab.len(),
+                    slab.bytes.len()
+                ),
             });
         }
-        stats.points += n as u64;
-        self.stats = stats;
+        self.check_usable()?;
+        if slab.is_empty() {
+            return Ok(());
+        }
+        let stats = &mut self.stats;
+        stats.points += slab.len() as u64;
+        for (total, n) in stats.by_return.iter_mut().zip(slab.by_return) {
+            *total += n;
+        }
+        for axis in 0..3 {
+            stats.min[axis] = stats.min[axis].min(slab.min[axis]);
+            stats.max[axis] = stats.max[axis].max(slab.max[axis]);
+        }
         let drained = if self.laz.is_some() {
+            self.pending.extend_from_slice(&slab.bytes);
             self.submit_full_chunks()
-        } else if self.pending.len() >= FLUSH_BYTES {
-            self.flush_pending()
+        } else if self.pending.len() + slab.bytes.len() >= FLUSH_BYTES {
+            // Large slabs go straight to the file, after what is pending.
+            self.flush_pending().and_then(|()| {
+                let wrote = self.file().write_all(&slab.bytes);
+                wrote.map_err(|e| self.io_error(e))
+            })
         } else {
+            self.pending.extend_from_slice(&slab.bytes);
             Ok(())
         };
         drained.inspect_err(|_| self.failed = true)
@@ -548,7 +869,7 @@ impl CloudWriter {
 
     /// The coordinate, metres, that stored integer `units` on `axis` stands for.
     fn stored(&self, axis: usize, units: i32) -> f64 {
-        f64::from(units) * self.packing.scale[axis] + self.packing.offset[axis]
+        f64::from(units) * self.packer.packing.scale[axis] + self.packer.packing.offset[axis]
     }
 
     fn check_usable(&self) -> Result<()> {
@@ -787,8 +1108,23 @@ fn write_tail_and_header(file: &mut File, tail: &[u8], head: &[u8]) -> std::io::
     Ok(())
 }
 
-/// `pack` with the extra-bytes length known only at run time.
-const DYNAMIC: usize = usize::MAX;
+/// `v / s`, or `v * inverse` (`inverse` = 1/s rounded, or NaN) when that
+/// rounds to the same integer: the product is within 2 ulp (< 1e-6 below
+/// 3e9) of the quotient, so unless its fraction is within 1e-5 of ½ both
+/// round alike (and both are out of i32 range alike). Near a tie, out of
+/// ±3e9, or for NaN, the division decides. Saves a division latency per
+/// coordinate without changing any stored integer.
+#[inline(always)]
+fn quotient_for_rounding(v: f64, s: f64, inverse: f64) -> f64 {
+    let q = v * inverse;
+    if q > -3.0e9 && q < 3.0e9 {
+        let frac = (q - (q as i64) as f64).abs();
+        if (frac - 0.5).abs() > 1.0e-5 {
+            return q;
+        }
+    }
+    v / s
+}
 
 /// Rounds half away from zero like [`f64::round`], without the libm call
 /// that baseline x86-64 makes for it; `None` when the result is not an i32
@@ -804,85 +1140,6 @@ fn round_to_i32(v: f64) -> Option<i32> {
     // it mispredicts half the time.
     let r = t + i64::from(frac >= 0.5) - i64::from(frac <= -0.5);
     i32::try_from(r).ok()
-}
-
-/// Appends the records of `points` to `out` (point format 6 then `E` extra
-/// bytes, or `extra_len` when `E` is [`DYNAMIC`]) and adds them to `stats`.
-/// On a coordinate that does not fit the scale and offset, returns its index
-/// in the slab, its axis and value; `out` and `stats` are then partly
-/// updated and must be discarded by the caller.
-fn pack<const E: usize>(
-    points: &CloudPoints,
-    extra_len: usize,
-    packing: &Packing,
-    out: &mut Vec<u8>,
-    stats: &mut CloudStats,
-) -> std::result::Result<(), (usize, usize, f64)> {
-    let el = if E == DYNAMIC { extra_len } else { E };
-    let record_len = FORMAT6_RECORD_LEN + el;
-    let n = points.len();
-    let start = out.len();
-    out.resize(start + n * record_len, 0);
-    let records = out[start..].chunks_exact_mut(record_len);
-    let columns = points
-        .x
-        .iter()
-        .zip(&points.y)
-        .zip(&points.z)
-        .zip(&points.time_s)
-        .zip(&points.intensity)
-        .zip(&points.return_number)
-        .zip(&points.number_of_returns)
-        .zip(&points.classification)
-        .zip(&points.scan_angle_deg)
-        .zip(&points.user_data)
-        .zip(&points.point_source_id);
-    let Packing {
-        scale,
-        offset,
-        time_offset,
-    } = *packing;
-    let mut min = stats.min;
-    let mut max = stats.max;
-    let mut by_return = stats.by_return;
-    for (i, (record, columns)) in records.zip(columns).enumerate() {
-        let ((((((((((x, y), z), t), intensity), rn), nr), class), angle), user), source) = columns;
-        let coords = [*x, *y, *z];
-        let mut units = [0i32; 3];
-        for axis in 0..3 {
-            match round_to_i32((coords[axis] - offset[axis]) / scale[axis]) {
-                Some(u) => units[axis] = u,
-                None => return Err((i, axis, coords[axis])),
-            }
-            min[axis] = min[axis].min(units[axis]);
-            max[axis] = max[axis].max(units[axis]);
-        }
-        let returns = rn & 0x0F;
-        by_return[usize::from(returns)] += 1;
-        // 0.006° units, clamped to ±180°; NaN stores 0.
-        let angle = round_to_i32((f64::from(*angle) / 0.006).clamp(-30_000.0, 30_000.0))
-            .unwrap_or(0) as i16;
-        let (core, extra) = record.split_at_mut(FORMAT6_RECORD_LEN);
-        let r: &mut [u8; FORMAT6_RECORD_LEN] = core.try_into().expect("30-byte core");
-        r[0..4].copy_from_slice(&units[0].to_le_bytes());
-        r[4..8].copy_from_slice(&units[1].to_le_bytes());
-        r[8..12].copy_from_slice(&units[2].to_le_bytes());
-        r[12..14].copy_from_slice(&intensity.to_le_bytes());
-        r[14] = returns | (nr << 4);
-        // r[15]: classification flags, scanner channel, scan direction, edge: 0.
-        r[16] = *class;
-        r[17] = *user;
-        r[18..20].copy_from_slice(&angle.to_le_bytes());
-        r[20..22].copy_from_slice(&source.to_le_bytes());
-        r[22..30].copy_from_slice(&(t - time_offset).to_le_bytes());
-        if el > 0 {
-            extra.copy_from_slice(&points.extra[i * el..i * el + el]);
-        }
-    }
-    stats.min = min;
-    stats.max = max;
-    stats.by_return = by_return;
-    Ok(())
 }
 
 /// The Extra Bytes VLR (LASF_Spec, record 4): one 192-byte descriptor per dimension.
@@ -987,6 +1244,154 @@ mod tests {
             "the partial file is removed"
         );
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Packs `points` one at a time, as the pipeline's stages do.
+    fn pack_columns(packer: &RecordPacker, points: &CloudPoints) -> PackedSlab {
+        let el = packer.extra_len();
+        let mut slab = packer.slab(points.len());
+        for i in 0..points.len() {
+            let fields = PointFields {
+                time_s: points.time_s[i],
+                intensity: points.intensity[i],
+                return_number: points.return_number[i],
+                number_of_returns: points.number_of_returns[i],
+                classification: points.classification[i],
+                scan_angle_deg: points.scan_angle_deg[i],
+                user_data: points.user_data[i],
+                point_source_id: points.point_source_id[i],
+            };
+            let xyz = [points.x[i], points.y[i], points.z[i]];
+            packer.push(&mut slab, xyz, &fields, &points.extra[i * el..i * el + el]);
+        }
+        slab
+    }
+
+    #[test]
+    fn write_packed_makes_the_same_file_as_write() {
+        let dir = temp_dir("packed");
+        let options = CloudOptions {
+            extra: vec![RING, RANGE],
+            offset: [10.0, -20.0, 5.0],
+            ..CloudOptions::default()
+        };
+        let packer = RecordPacker::new(&options);
+        let slabs = [sample(700, 6), sample(1, 6), sample(0, 6), sample(123, 6)];
+        for name in ["c.las", "c.laz"] {
+            let by_columns = dir.join(format!("columns-{name}"));
+            let by_slabs = dir.join(format!("slabs-{name}"));
+            let mut w = CloudWriter::create(&by_columns, options.clone()).unwrap();
+            for p in &slabs {
+                w.write(p).unwrap();
+            }
+            let a = w.finish().unwrap();
+            let mut w = CloudWriter::create(&by_slabs, options.clone()).unwrap();
+            for p in &slabs {
+                let slab = pack_columns(&packer, p);
+                assert_eq!(slab.len(), p.len());
+                assert_eq!(slab.bytes().len(), p.len() * (FORMAT6_RECORD_LEN + 6));
+                w.write_packed(&slab).unwrap();
+            }
+            let b = w.finish().unwrap();
+            assert_eq!(a.points, 824);
+            assert_eq!(a, b);
+            let bytes_a = std::fs::read(&by_columns).unwrap();
+            let bytes_b = std::fs::read(&by_slabs).unwrap();
+            assert!(bytes_a == bytes_b, "{name}: files differ");
+        }
+        // The first record against the spec layout: x = 0 m is -10 000 mm
+        // from the offset, time 1.3e9 − 1e9.
+        let slab = pack_columns(&packer, &sample(1, 6));
+        let r = slab.bytes();
+        assert_eq!(i32::from_le_bytes(r[0..4].try_into().unwrap()), -10_000);
+        assert_eq!(i32::from_le_bytes(r[4..8].try_into().unwrap()), 20_000);
+        assert_eq!(i32::from_le_bytes(r[8..12].try_into().unwrap()), 95_123);
+        assert_eq!(r[14], 1 | (2 << 4));
+        assert_eq!(i16::from_le_bytes(r[18..20].try_into().unwrap()), 2000);
+        assert_eq!(f64::from_le_bytes(r[22..30].try_into().unwrap()), 0.3e9);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_faulty_packed_slab_names_the_global_index_and_writes_nothing() {
+        let dir = temp_dir("packed-oor");
+        let path = dir.join("bad.las");
+        let options = CloudOptions {
+            extra: vec![],
+            ..CloudOptions::default()
+        };
+        let packer = RecordPacker::new(&options);
+        let mut w = CloudWriter::create(&path, options).unwrap();
+        w.write_packed(&pack_columns(&packer, &sample(5, 0)))
+            .unwrap();
+        let mut bad = sample(4, 0);
+        bad.z[3] = -3.0e6; // -3e9 mm
+        match w.write_packed(&pack_columns(&packer, &bad)) {
+            Err(Error::CoordinateOutOfRange {
+                index: 8,
+                axis: "z",
+                value: -3.0e6,
+                ..
+            }) => {}
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(w.points_written(), 5);
+        // Extra bytes of the wrong length, and a slab of another packer.
+        let mut slab = packer.slab(1);
+        let fields = PointFields {
+            time_s: 1.3e9,
+            intensity: 0,
+            return_number: 1,
+            number_of_returns: 1,
+            classification: 0,
+            scan_angle_deg: 0.0,
+            user_data: 0,
+            point_source_id: 0,
+        };
+        packer.push(&mut slab, [0.0; 3], &fields, &[1, 2]);
+        assert!(slab.is_empty());
+        assert!(matches!(w.write_packed(&slab), Err(Error::RigValue { .. })));
+        let other = RecordPacker::new(&CloudOptions::default());
+        let mut slab = other.slab(1);
+        other.push(&mut slab, [0.0; 3], &fields, &[0; 10]);
+        assert!(matches!(w.write_packed(&slab), Err(Error::RigValue { .. })));
+        slab.clear();
+        assert!(slab.is_empty() && slab.bytes().is_empty());
+        assert_eq!(w.finish().unwrap().points, 5);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn quotient_for_rounding_rounds_like_the_division() {
+        let mut state = 0x0bad_cafe_f00d_1234u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for s in [0.001, 0.01, 0.0001, 0.25, 0.006, 1.0, 0.003_3] {
+            let inverse = 1.0 / s;
+            let mut cases = vec![0.0, -0.0, 0.5 * s, -0.5 * s, 1.5 * s, -2.5 * s];
+            for _ in 0..200_000 {
+                let v = (next() - 0.5) * 2.0 * 2.2e9 * s;
+                cases.push(v);
+                cases.push((v / s).round() * s + 0.5 * s);
+                cases.push(((v / s).round() + 0.5) * s);
+                cases.push((next() - 0.5) * 8.0e9 * s);
+            }
+            cases.extend([f64::NAN, f64::INFINITY, -f64::INFINITY, 1e300]);
+            for v in cases {
+                let fast = round_to_i32(quotient_for_rounding(v, s, inverse));
+                assert_eq!(fast, round_to_i32(v / s), "{v:?} / {s}");
+            }
+        }
+        // A scale without a usable inverse: the division alone.
+        let tiny = f64::MIN_POSITIVE / 4.0;
+        assert_eq!(
+            round_to_i32(quotient_for_rounding(tiny, tiny, f64::NAN)),
+            Some(1)
+        );
     }
 
     #[test]

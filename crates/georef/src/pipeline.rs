@@ -17,7 +17,9 @@ use vlp16::packet::DATA_PACKET_SIZE;
 use vlp16::{DataPacket, DecodeCounts, Decoder, PointBatch};
 
 use crate::error::{Error, Result};
-use crate::las_output::{CloudOptions, CloudPoints, CloudSummary, CloudWriter};
+use crate::las_output::{
+    CloudOptions, CloudSummary, CloudWriter, PackedSlab, PointFields, RecordPacker,
+};
 use crate::time_sync::MappedPacketClock;
 use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
 
@@ -25,15 +27,24 @@ use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
 pub const TASK_PACKETS: usize = 256;
 /// Packets gathered before the tasks are handed to the thread pool.
 pub const CHUNK_PACKETS: usize = 4 * TASK_PACKETS;
+/// Written slabs kept for reuse by the tasks.
+const RECYCLED_SLABS: usize = 16;
 
 /// Counters a [`PointStage`] keeps: points it dropped, by reason index.
 pub type StageDrops = [u64; 4];
 
 /// What happens to decoded sensor-frame points before they are written.
 pub trait PointStage: Sync {
-    /// Appends the points of `batch` that survive the stage to `out`,
-    /// counting the others in `drops` (indices are the stage's own reasons).
-    fn process(&self, batch: &PointBatch, out: &mut CloudPoints, drops: &mut StageDrops);
+    /// Packs the points of `batch` that survive the stage into `out` with
+    /// `packer` (made from the cloud's options), counting the others in
+    /// `drops` (indices are the stage's own reasons).
+    fn process(
+        &self,
+        batch: &PointBatch,
+        packer: &RecordPacker,
+        out: &mut PackedSlab,
+        drops: &mut StageDrops,
+    );
 }
 
 /// What the pipeline did.
@@ -139,16 +150,35 @@ pub fn run(
         },
         container_error: None,
     };
-    let (sender, receiver) = crossbeam_channel::bounded::<Vec<CloudPoints>>(2);
+    let packer = RecordPacker::new(&cloud_options);
+    let (sender, receiver) = crossbeam_channel::bounded::<Vec<PackedSlab>>(2);
+    // Written slabs go back to the tasks, their buffers reused (no page
+    // faults on fresh allocations).
+    let (recycle_sender, recycle) = crossbeam_channel::unbounded::<PackedSlab>();
+    // Set only when every packet was read and sent: a run that fails part
+    // way leaves no half cloud behind (the unfinished writer removes its
+    // partial file when dropped).
+    let complete = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     let writer_thread = {
         let mut writer = CloudWriter::create(output, cloud_options)?;
+        let complete = std::sync::Arc::clone(&complete);
         std::thread::spawn(move || -> Result<CloudSummary> {
             for slabs in receiver {
-                for slab in &slabs {
-                    writer.write(slab)?;
+                for slab in slabs {
+                    writer.write_packed(&slab)?;
+                    if recycle_sender.len() < RECYCLED_SLABS {
+                        let _ = recycle_sender.send(slab);
+                    }
                 }
             }
-            writer.finish()
+            if complete.load(std::sync::atomic::Ordering::Acquire) {
+                writer.finish()
+            } else {
+                drop(writer);
+                Err(Error::NoData(
+                    "the run stopped before the end of the input; no cloud written".into(),
+                ))
+            }
         })
     };
     let outcome = (|| -> Result<Option<String>> {
@@ -192,6 +222,8 @@ pub fn run(
                 decode_range(
                     decoder,
                     stage,
+                    &packer,
+                    &recycle,
                     &pending,
                     first_undecoded,
                     end,
@@ -209,6 +241,8 @@ pub fn run(
         decode_range(
             decoder,
             stage,
+            &packer,
+            &recycle,
             &pending,
             first_undecoded,
             end,
@@ -218,24 +252,43 @@ pub fn run(
         progress(bytes.len() as u64);
         Ok(walk.container_error)
     })();
+    if outcome.is_ok() {
+        complete.store(true, std::sync::atomic::Ordering::Release);
+    }
     drop(sender);
     let written = writer_thread
         .join()
         .map_err(|_| Error::NoData("the cloud writer thread panicked".into()))?;
-    summary.container_error = outcome?;
-    summary.cloud = written?;
+    // The writer's own error (a coordinate out of range, I/O) first: it is
+    // why a send failed, if one did; then the reading side's.
+    let container_error = match (written, outcome) {
+        (Err(e), Ok(_)) => return Err(e),
+        (Err(writer_error), Err(_)) if !matches!(writer_error, Error::NoData(_)) => {
+            return Err(writer_error);
+        }
+        (_, Err(e)) => return Err(e),
+        (Ok(cloud), Ok(container_error)) => {
+            summary.cloud = cloud;
+            container_error
+        }
+    };
+    summary.container_error = container_error;
     Ok(summary)
 }
 
-/// Decodes `pending[start..end]` in parallel tasks and sends the slabs, in order.
+/// Decodes `pending[start..end]` in parallel tasks and sends the slabs, in
+/// order; tasks pack into slabs from `recycle` when there is one.
+#[allow(clippy::too_many_arguments)]
 fn decode_range(
     decoder: &Decoder,
     stage: &dyn PointStage,
+    packer: &RecordPacker,
+    recycle: &crossbeam_channel::Receiver<PackedSlab>,
     pending: &PacketArena,
     start: usize,
     end: usize,
     summary: &mut PipelineSummary,
-    sender: &crossbeam_channel::Sender<Vec<CloudPoints>>,
+    sender: &crossbeam_channel::Sender<Vec<PackedSlab>>,
 ) -> Result<()> {
     if start >= end {
         return Ok(());
@@ -247,7 +300,7 @@ fn decode_range(
         .map(|a| (a, (a + TASK_PACKETS).min(end)))
         .collect();
     struct TaskOutput {
-        points: CloudPoints,
+        points: PackedSlab,
         counts: DecodeCounts,
         drops: StageDrops,
         span: Option<(f64, f64)>,
@@ -259,7 +312,7 @@ fn decode_range(
         .map(|&(a, b)| {
             let mut batch = PointBatch::with_capacity((b - a) * 384);
             let mut out = TaskOutput {
-                points: CloudPoints::default(),
+                points: recycle.try_recv().unwrap_or_else(|_| packer.slab(0)),
                 counts: DecodeCounts::default(),
                 drops: [0; 4],
                 span: None,
@@ -279,8 +332,9 @@ fn decode_range(
                     }
                 }
             }
+            out.points.clear();
             out.span = time_span(&batch.time_s);
-            stage.process(&batch, &mut out.points, &mut out.drops);
+            stage.process(&batch, packer, &mut out.points, &mut out.drops);
             out
         })
         .collect();
@@ -336,59 +390,56 @@ impl ExtraLayout {
     }
 }
 
-/// Appends one point's attributes (all but the coordinates) from a decoded
-/// batch: intensity ×256 (8 → 16 bit), scan angle = azimuth in (−180, 180],
-/// user data = ring, and the extra bytes of `layout`.
-#[inline]
-pub fn push_attributes(
+/// Packs one point of a decoded batch at `xyz` (metres, in the cloud's
+/// frame) with its attributes: intensity ×256 (8 → 16 bit), scan angle =
+/// azimuth in (−180, 180], user data = ring, and the extra bytes of `layout`.
+#[inline(always)]
+pub fn pack_point(
+    packer: &RecordPacker,
     batch: &PointBatch,
     i: usize,
+    xyz: [f64; 3],
     point_source_id: u16,
     layout: ExtraLayout,
-    out: &mut CloudPoints,
+    out: &mut PackedSlab,
 ) {
     let azimuth = batch.azimuth_deg[i];
-    out.time_s.push(batch.time_s[i]);
-    out.intensity.push(u16::from(batch.intensity[i]) << 8);
-    out.return_number.push(batch.return_number[i]);
-    out.number_of_returns.push(batch.number_of_returns[i]);
-    out.classification.push(0);
-    out.scan_angle_deg.push(if azimuth > 180.0 {
-        azimuth - 360.0
-    } else {
-        azimuth
-    });
-    out.user_data.push(batch.ring[i].min(255) as u8);
-    out.point_source_id.push(point_source_id);
+    let fields = PointFields {
+        time_s: batch.time_s[i],
+        intensity: u16::from(batch.intensity[i]) << 8,
+        return_number: batch.return_number[i],
+        number_of_returns: batch.number_of_returns[i],
+        classification: 0,
+        scan_angle_deg: if azimuth > 180.0 {
+            azimuth - 360.0
+        } else {
+            azimuth
+        },
+        user_data: batch.ring[i].min(255) as u8,
+        point_source_id,
+    };
     let ring = batch.ring[i].to_le_bytes();
     let range = batch.range_m[i].to_le_bytes();
     match layout {
-        ExtraLayout::RingRange => out
-            .extra
-            .extend_from_slice(&[ring[0], ring[1], range[0], range[1], range[2], range[3]]),
+        ExtraLayout::RingRange => packer.push(
+            out,
+            xyz,
+            &fields,
+            &[ring[0], ring[1], range[0], range[1], range[2], range[3]],
+        ),
         ExtraLayout::RingAzimuthRange => {
             let a = azimuth.to_le_bytes();
-            out.extra.extend_from_slice(&[
-                ring[0], ring[1], a[0], a[1], a[2], a[3], range[0], range[1], range[2], range[3],
-            ])
+            packer.push(
+                out,
+                xyz,
+                &fields,
+                &[
+                    ring[0], ring[1], a[0], a[1], a[2], a[3], range[0], range[1], range[2],
+                    range[3],
+                ],
+            )
         }
     }
-}
-
-/// Reserves room in `out` for `n` more points.
-pub fn reserve(out: &mut CloudPoints, n: usize) {
-    out.x.reserve(n);
-    out.y.reserve(n);
-    out.z.reserve(n);
-    out.time_s.reserve(n);
-    out.intensity.reserve(n);
-    out.return_number.reserve(n);
-    out.number_of_returns.reserve(n);
-    out.classification.reserve(n);
-    out.scan_angle_deg.reserve(n);
-    out.user_data.reserve(n);
-    out.point_source_id.reserve(n);
-    out.extra.reserve(n * 10);
 }
 
 /// The `decode` stage: points stay in the LiDAR frame.
@@ -396,13 +447,21 @@ pub fn reserve(out: &mut CloudPoints, n: usize) {
 pub struct SensorFrame;
 
 impl PointStage for SensorFrame {
-    fn process(&self, batch: &PointBatch, out: &mut CloudPoints, _drops: &mut StageDrops) {
-        reserve(out, batch.len());
+    fn process(
+        &self,
+        batch: &PointBatch,
+        packer: &RecordPacker,
+        out: &mut PackedSlab,
+        _drops: &mut StageDrops,
+    ) {
+        packer.reserve(out, batch.len());
         for i in 0..batch.len() {
-            out.x.push(f64::from(batch.x[i]));
-            out.y.push(f64::from(batch.y[i]));
-            out.z.push(f64::from(batch.z[i]));
-            push_attributes(batch, i, 0, ExtraLayout::RingAzimuthRange, out);
+            let xyz = [
+                f64::from(batch.x[i]),
+                f64::from(batch.y[i]),
+                f64::from(batch.z[i]),
+            ];
+            pack_point(packer, batch, i, xyz, 0, ExtraLayout::RingAzimuthRange, out);
         }
     }
 }
