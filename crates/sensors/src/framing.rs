@@ -1,4 +1,5 @@
-//! The resynchronising scan shared by the text-and-binary framers (NMEA,
+//! The resynchronising scan shared by the framers: [`seek_sync`] for the
+//! binary ones (MIP, SBP), and [`Resync`] for the text-and-binary ones (NMEA,
 //! NovAtel): find a start byte, ask the protocol what is there, and keep the
 //! byte accounting of [`FramingStats`] (frames, bad checksums, skipped bytes,
 //! a truncated tail) in one place.
@@ -96,5 +97,25 @@ impl<'a> Resync<'a> {
             }
         }
         None
+    }
+}
+
+/// Moves `pos` to the next `sync` byte of `data`, counting the bytes passed
+/// over as skipped; `false` (with `pos` at the end) when there is none.
+pub(crate) fn seek_sync(data: &[u8], pos: &mut usize, sync: u8, stats: &mut FramingStats) -> bool {
+    match data
+        .get(*pos..)
+        .and_then(|rest| rest.iter().position(|&b| b == sync))
+    {
+        Some(k) => {
+            stats.skipped_bytes += k as u64;
+            *pos += k;
+            true
+        }
+        None => {
+            stats.skipped_bytes += data.len().saturating_sub(*pos) as u64;
+            *pos = data.len();
+            false
+        }
     }
 }

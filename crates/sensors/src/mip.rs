@@ -309,17 +309,8 @@ impl<'a> Iterator for MipFramer<'a> {
     fn next(&mut self) -> Option<MipPacket<'a>> {
         let d = self.data;
         while self.pos < d.len() {
-            // Fast scan to the next first sync byte.
-            match d[self.pos..].iter().position(|&b| b == SYNC1) {
-                Some(k) => {
-                    self.stats.skipped_bytes += k as u64;
-                    self.pos += k;
-                }
-                None => {
-                    self.stats.skipped_bytes += (d.len() - self.pos) as u64;
-                    self.pos = d.len();
-                    return None;
-                }
+            if !crate::framing::seek_sync(d, &mut self.pos, SYNC1, &mut self.stats) {
+                return None;
             }
             match self.candidate(self.pos) {
                 Ok(Some(total)) => {

@@ -238,16 +238,8 @@ impl<'a> Iterator for SbpFramer<'a> {
     fn next(&mut self) -> Option<SbpFrame<'a>> {
         let d = self.data;
         while self.pos < d.len() {
-            match d[self.pos..].iter().position(|&b| b == PREAMBLE) {
-                Some(k) => {
-                    self.stats.skipped_bytes += k as u64;
-                    self.pos += k;
-                }
-                None => {
-                    self.stats.skipped_bytes += (d.len() - self.pos) as u64;
-                    self.pos = d.len();
-                    return None;
-                }
+            if !crate::framing::seek_sync(d, &mut self.pos, PREAMBLE, &mut self.stats) {
+                return None;
             }
             match self.candidate(self.pos) {
                 Ok(Some(total)) => {
