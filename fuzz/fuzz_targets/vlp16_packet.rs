@@ -73,6 +73,7 @@ libfuzzer_sys::fuzz_target!(|data: &[u8]| {
             _ => ReturnSelection::Last,
         },
         azimuth_fit_packets: usize::from(sel >> 5) * 2 + 1,
+        ..DecoderConfig::default()
     };
     let mut batch = PointBatch::default();
     for model in MODELS {

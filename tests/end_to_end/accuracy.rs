@@ -2,15 +2,10 @@
 //! points of a rover driving a figure-eight at 5 m/s (VLP-16 at 600 rpm, IMU
 //! at 100 Hz, RTK GNSS at 10 Hz, noise-free) lie where the world is.
 
-use std::collections::HashMap;
-
 use nalgebra::Vector3;
-use simulate::{Scene, TruthPoint};
+use simulate::{Scene, TruthIndex, TruthPoint};
 
 use crate::support::{fixture, json_stdout, read_cloud, run, temp_dir};
-
-/// A true firing: GPS time and ENU point.
-type TimedPoint = (f64, Vector3<f64>);
 
 struct Accuracy {
     points: usize,
@@ -20,31 +15,11 @@ struct Accuracy {
 }
 
 fn measure(dir: &std::path::Path, cloud: &std::path::Path, time_tolerance_s: f64) -> Accuracy {
-    let truth = TruthPoint::read_all(&std::fs::read(dir.join("truth_points.bin")).unwrap());
-    let rings = vlp16::Calibration::builtin(vlp16::Model::Vlp16).rings;
-    // Firings by laser ring and 10 µs bin: decoded times follow the packets'
-    // whole-µs timestamps, so they match the true times to within 1 µs, and
-    // one laser fires every 55.296 µs.
-    let mut by_firing: HashMap<(u16, i64), Vec<TimedPoint>> = HashMap::new();
-    for t in &truth {
-        let key = (
-            rings[usize::from(t.laser)],
-            (t.time_gps_s * 1e5).floor() as i64,
-        );
-        by_firing
-            .entry(key)
-            .or_default()
-            .push((t.time_gps_s, t.position));
-    }
-    let find = |ring: u16, t: f64| -> Option<Vector3<f64>> {
-        let bin = (t * 1e5).floor() as i64;
-        (bin - 3..=bin + 3)
-            .filter_map(|b| by_firing.get(&(ring, b)))
-            .flatten()
-            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
-            .filter(|c| (c.0 - t).abs() < time_tolerance_s)
-            .map(|c| c.1)
-    };
+    let truth = TruthIndex::new(
+        TruthPoint::read_all(&std::fs::read(dir.join("truth_points.bin")).unwrap()),
+        &vlp16::Calibration::builtin(vlp16::Model::Vlp16).rings,
+    );
+    let find = |ring: u16, t: f64| truth.find(ring, t, time_tolerance_s).map(|c| c.position);
     let world = Scene::load(dir.join("scene.toml"))
         .unwrap()
         .world()

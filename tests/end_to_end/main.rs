@@ -13,3 +13,4 @@ mod support;
 mod compare;
 mod info;
 mod simulate;
+mod study;

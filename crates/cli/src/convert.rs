@@ -14,6 +14,7 @@ use georef::velodyne_input::InputOptions;
 use sensors::detect::Format;
 use serde_json::json;
 use vlp16::Calibration;
+use vlp16::{FiringAzimuth, FiringTime};
 
 use crate::input::InputBytes;
 use crate::progress::bytes_bar;
@@ -34,6 +35,26 @@ pub enum PositionArg {
     Linear,
     /// Cubic Hermite where fixes carry velocity.
     Hermite,
+}
+
+/// Where each firing's beam points.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum FiringAzimuthArg {
+    /// On the rotor line fitted over neighbouring packets, at each firing's time (right).
+    Rotor,
+    /// Block azimuths as rounded by the sensor (0.01°), firings turned from them.
+    Blocks,
+    /// Every firing of a sequence at the sequence's azimuth (the seed's; for comparison only).
+    Sequence,
+}
+
+/// Which time each point carries.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum FiringTimeArg {
+    /// Each firing's own time (right).
+    Firing,
+    /// The packet's timestamp for all its points (the seed's; for comparison only).
+    Packet,
 }
 
 #[derive(Debug, Args)]
@@ -66,6 +87,12 @@ pub struct ConvertArgs {
     /// Position interpolation.
     #[arg(long, value_enum, default_value_t = PositionArg::Hermite)]
     pub position_interp: PositionArg,
+    /// Firing azimuth model.
+    #[arg(long, value_enum, default_value_t = FiringAzimuthArg::Rotor)]
+    pub firing_azimuth: FiringAzimuthArg,
+    /// Point time model.
+    #[arg(long, value_enum, default_value_t = FiringTimeArg::Firing)]
+    pub firing_time: FiringTimeArg,
     /// GPS week of SBET inputs (SBET counts seconds of the week).
     #[arg(long)]
     pub sbet_week: Option<u32>,
@@ -202,6 +229,15 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         },
         calibration,
         model: None,
+        firing_azimuth: match args.firing_azimuth {
+            FiringAzimuthArg::Rotor => FiringAzimuth::Rotor,
+            FiringAzimuthArg::Blocks => FiringAzimuth::Blocks,
+            FiringAzimuthArg::Sequence => FiringAzimuth::PerSequence,
+        },
+        firing_time: match args.firing_time {
+            FiringTimeArg::Firing => FiringTime::PerFiring,
+            FiringTimeArg::Packet => FiringTime::PerPacket,
+        },
     };
     // The scan touched every page; converting reads them again in order.
     input.release_before(u64::MAX);
@@ -267,6 +303,7 @@ fn summary_json(
                 HourSource::Gprmc => "gprmc",
                 HourSource::Trajectory => "trajectory",
                 HourSource::HostClock => "host-clock",
+                HourSource::ReceiveTime => "receive-time",
             },
             "host_clock_sync": s.clocks.iter().map(crate::sync::clock_json).collect::<Vec<_>>(),
             "lidar_hour_start_unix_s": s.hour_start_unix,
@@ -320,6 +357,7 @@ fn print_summary(args: &ConvertArgs, s: &ConvertSummary, nav: &Navigation, elaps
                 HourSource::Gprmc => "$GPRMC",
                 HourSource::Trajectory => "the trajectory",
                 HourSource::HostClock => "the host clock",
+                HourSource::ReceiveTime => "the receive times",
             },
             s.leap_seconds
         );

@@ -10,6 +10,7 @@ mod input;
 mod progress;
 mod quicklook;
 mod simulate;
+mod study;
 mod sync;
 
 use std::process::ExitCode;

@@ -8,10 +8,23 @@ use clap::Args;
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
     /// The scene file (TOML): surfaces, motion, sensors, clocks, rig.
-    pub scene: PathBuf,
-    /// Output directory (created if missing).
+    #[arg(required_unless_present = "study")]
+    pub scene: Option<PathBuf>,
+    /// Output directory (created if missing); with `--study`, the working
+    /// directory of the study's sessions.
     #[arg(short = 'o', long = "output")]
     pub output: PathBuf,
+    /// Run the accuracy study instead: simulate → convert with and without
+    /// each correction → compare with the truth, and write the report.
+    #[arg(long, conflicts_with_all = ["scene", "seed", "duration"])]
+    pub study: bool,
+    /// With `--study`: where to write the report (its plots go in a folder
+    /// named after it, beside it).
+    #[arg(long, requires = "study", default_value = "docs/accuracy.md")]
+    pub report: PathBuf,
+    /// With `--study`: short drives and fewer sweeps (what CI runs).
+    #[arg(long, requires = "study")]
+    pub quick: bool,
     /// Random seed (overrides the scene's `seed`).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -24,8 +37,12 @@ pub struct SimulateArgs {
 }
 
 pub fn run(args: SimulateArgs) -> Result<()> {
-    let mut scene = ::simulate::Scene::load(&args.scene)
-        .with_context(|| format!("{}", args.scene.display()))?;
+    if args.study {
+        return run_study(&args);
+    }
+    let scene_path = args.scene.clone().context("give a scene file")?;
+    let mut scene = ::simulate::Scene::load(&scene_path)
+        .with_context(|| format!("{}", scene_path.display()))?;
     if let Some(seed) = args.seed {
         scene.seed = seed;
     }
@@ -33,7 +50,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         scene.duration_s = duration;
     }
     let simulation =
-        ::simulate::Simulation::new(scene).with_context(|| format!("{}", args.scene.display()))?;
+        ::simulate::Simulation::new(scene).with_context(|| format!("{}", scene_path.display()))?;
     let summary = simulation
         .run(&args.output)
         .with_context(|| format!("simulating into {}", args.output.display()))?;
@@ -65,5 +82,43 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     for f in &summary.files {
         println!("  {:<18} {:>12} bytes", f.name, f.bytes);
     }
+    Ok(())
+}
+
+fn run_study(args: &SimulateArgs) -> Result<()> {
+    if let Some(parent) = args.report.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).with_context(|| format!("{}", parent.display()))?;
+    }
+    let results = crate::study::run(&crate::study::StudyOptions {
+        work_dir: args.output.clone(),
+        report: args.report.clone(),
+        quick: args.quick,
+    })?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&results)?);
+        return Ok(());
+    }
+    println!(
+        "accuracy study ({}) in {:.0} s: {}",
+        if results.quick { "quick" } else { "full" },
+        results.elapsed_s,
+        args.report.display()
+    );
+    for r in &results.rows {
+        println!(
+            "  {:<52} without {:>10.2} mm  with {:>7.2} mm{}",
+            r.correction,
+            r.without_mm,
+            r.with_mm,
+            match r.agreement() {
+                Some(a) => format!("  effect/predicted {a:.3}"),
+                None => String::new(),
+            }
+        );
+    }
+    println!(
+        "  datasheet noise: measured {:.1} mm, propagated {:.1} mm",
+        results.noise.measured_mm, results.noise.predicted_mm
+    );
     Ok(())
 }

@@ -18,7 +18,9 @@
 use std::path::Path;
 
 use nalgebra::{Rotation3, Vector3};
-use vlp16::{Calibration, DecodeCounts, Decoder, DecoderConfig, Model, PointBatch};
+use vlp16::{
+    Calibration, DecodeCounts, Decoder, DecoderConfig, FiringAzimuth, FiringTime, Model, PointBatch,
+};
 
 use crate::capture_scan::CaptureScan;
 use crate::clock_sync::SyncConfig;
@@ -30,12 +32,12 @@ use crate::pipeline::{self, ExtraLayout, PacketClock, PointStage, StageDrops};
 use crate::rig::{ClockSource, LidarModel, OutputCrs, Rig};
 use crate::time_sync::{
     MappedPacketClock, StreamClock, attitude_clock, fix_clock, lidar_clock, retime_attitudes,
-    retime_fixes,
+    retime_fixes, stamp_attitudes_on_receipt, stamp_fixes_on_receipt,
 };
 use crate::trajectory::{
     NoPose, OrientationInterp, PoseTrack, PositionInterp, TrackConfig, TrackStats,
 };
-use crate::velodyne_input::InputOptions;
+use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
 
 /// Stage drop index: no pose, outside the trajectory.
 pub const DROP_OUTSIDE: usize = 0;
@@ -57,6 +59,10 @@ pub struct ConvertOptions {
     pub calibration: Option<Calibration>,
     /// Forces a model (otherwise the rig's, or detected for `auto`).
     pub model: Option<Model>,
+    /// Where each firing points (the rotor fit; others for comparison).
+    pub firing_azimuth: FiringAzimuth,
+    /// Which time each point carries (its firing's; per packet for comparison).
+    pub firing_time: FiringTime,
 }
 
 /// Where the LiDAR's hour came from.
@@ -68,6 +74,22 @@ pub enum HourSource {
     Trajectory,
     /// The LiDAR clock synchronised to the host receive times (`host` mode).
     HostClock,
+    /// The packets' host receive times as they are (`receive` mode).
+    ReceiveTime,
+}
+
+/// The host receive time of the first data packet, UNIX seconds.
+fn first_host_time_s(lidar: &[u8], input: InputOptions) -> Result<f64> {
+    let mut first = None;
+    for_each_payload(lidar, input, |p| {
+        if p.kind == PayloadKind::Data && first.is_none() {
+            first = p.host_time_ns;
+        }
+        Ok(())
+    })?;
+    first.map(|ns| ns as f64 * 1e-9).ok_or_else(|| {
+        Error::NoData("time.lidar = \"receive\": no data packet with a host receive time".into())
+    })
 }
 
 /// What `convert` did.
@@ -331,15 +353,27 @@ pub fn convert(
     // clocks synchronised to the host receive times; then the fixed offset.
     let mut attitudes = navigation.attitudes.clone();
     let mut positions = navigation.positions.clone();
-    if rig.time.imu == ClockSource::Host {
-        let clock = attitude_clock(&attitudes, sync)?;
-        retime_attitudes(&mut attitudes, &clock, leap);
-        clocks.push(clock);
+    match rig.time.imu {
+        ClockSource::Gps => {}
+        ClockSource::Host => {
+            let clock = attitude_clock(&attitudes, sync)?;
+            retime_attitudes(&mut attitudes, &clock, leap);
+            clocks.push(clock);
+        }
+        ClockSource::Receive => {
+            stamp_attitudes_on_receipt(&mut attitudes, leap);
+        }
     }
-    if rig.time.gnss == ClockSource::Host {
-        let clock = fix_clock(&positions, sync)?;
-        retime_fixes(&mut positions, &clock, leap);
-        clocks.push(clock);
+    match rig.time.gnss {
+        ClockSource::Gps => {}
+        ClockSource::Host => {
+            let clock = fix_clock(&positions, sync)?;
+            retime_fixes(&mut positions, &clock, leap);
+            clocks.push(clock);
+        }
+        ClockSource::Receive => {
+            stamp_fixes_on_receipt(&mut positions, leap);
+        }
     }
     if rig.time.imu_offset_s != 0.0 {
         for a in &mut attitudes {
@@ -359,6 +393,8 @@ pub fn convert(
     let decoder_config = DecoderConfig {
         min_range_m: rig.lidar.min_range_m,
         max_range_m: rig.lidar.max_range_m,
+        firing_azimuth: options.firing_azimuth,
+        firing_time: options.firing_time,
         ..DecoderConfig::default()
     };
     let decoder = match &options.calibration {
@@ -378,6 +414,17 @@ pub fn convert(
         clocks.insert(0, clock);
         let hour = (first_host / 3600.0).floor() * 3600.0;
         (HourSource::HostClock, hour, PacketClock::Mapped(mapped))
+    } else if rig.time.lidar == ClockSource::Receive {
+        let first_host = first_host_time_s(lidar, options.input)?;
+        let hour = (first_host / 3600.0).floor() * 3600.0;
+        (
+            HourSource::ReceiveTime,
+            hour,
+            PacketClock::Received {
+                leap_seconds: leap,
+                offset_s: rig.time.lidar_offset_s,
+            },
+        )
     } else {
         let (source, hour) = match scan.hour {
             Some(h) => (HourSource::Gprmc, h.first_packet_hour_unix),

@@ -115,6 +115,13 @@ pub enum PacketClock {
     Hour(f64),
     /// The LiDAR clock synchronised to the host clock (`host` mode).
     Mapped(MappedPacketClock),
+    /// Each packet at its host receive time (`receive` mode, for comparison).
+    Received {
+        /// GPS − UTC, seconds.
+        leap_seconds: i32,
+        /// Fixed extra offset, seconds (rig `time.lidar_offset_s`).
+        offset_s: f64,
+    },
 }
 
 /// Runs the pipeline over the data packets of `bytes` into a cloud at
@@ -185,7 +192,7 @@ pub fn run(
         let mut clock = clock;
         let mut tracker = vlp16::clock::HourTracker::new(match &clock {
             PacketClock::Hour(first_hour_s) => *first_hour_s,
-            PacketClock::Mapped(_) => 0.0,
+            PacketClock::Mapped(_) | PacketClock::Received { .. } => 0.0,
         });
         let mut pending = PacketArena::default();
         let mut first_undecoded = 0usize;
@@ -208,6 +215,24 @@ pub fn run(
             let hour_base_s = match &mut clock {
                 PacketClock::Hour(_) => tracker.hour_of(packet.timestamp_us()),
                 PacketClock::Mapped(m) => m.base_for(packet.timestamp_us()),
+                PacketClock::Received {
+                    leap_seconds,
+                    offset_s,
+                } => {
+                    let host_ns = payload.host_time_ns.ok_or_else(|| {
+                        Error::NoData(format!(
+                            "data packet at record {} (byte {}) has no host receive time \
+                             (time.lidar = \"receive\" needs a pcap or MCAP capture)",
+                            payload.record_index, payload.offset
+                        ))
+                    })?;
+                    crate::time_sync::received_packet_base(
+                        host_ns,
+                        packet.timestamp_us(),
+                        *leap_seconds,
+                        *offset_s,
+                    )
+                }
             };
             pending.push(
                 payload.bytes,

@@ -306,6 +306,10 @@ pub enum ClockSource {
     Gps,
     /// `"host"`: passive synchronisation to host receive times.
     Host,
+    /// `"receive"`: each message at its host receive time as it is,
+    /// transport latency and jitter included; no synchronisation (for
+    /// comparison: what a naive logger does).
+    Receive,
 }
 
 /// `[output]`: the world frame of the cloud.

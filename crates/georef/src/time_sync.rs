@@ -157,6 +157,45 @@ pub fn retime_fixes(fixes: &mut Vec<PositionFix>, clock: &StreamClock, leap_seco
     before - fixes.len()
 }
 
+/// Re-times attitude samples to their host receive times as they are
+/// (`time.imu = "receive"`); samples without one are dropped. Returns how
+/// many were dropped.
+pub fn stamp_attitudes_on_receipt(samples: &mut Vec<AttitudeSample>, leap_seconds: i32) -> usize {
+    let before = samples.len();
+    samples.retain(|a| a.host_receive_ns.is_some());
+    for a in samples.iter_mut() {
+        if let Some(h) = a.host_receive_ns {
+            a.time = Timestamp::gps(gps_of_host(h as f64 * 1e-9, leap_seconds));
+        }
+    }
+    before - samples.len()
+}
+
+/// Re-times position fixes to their host receive times as they are
+/// (`time.gnss = "receive"`; see [`stamp_attitudes_on_receipt`]).
+pub fn stamp_fixes_on_receipt(fixes: &mut Vec<PositionFix>, leap_seconds: i32) -> usize {
+    let before = fixes.len();
+    fixes.retain(|f| f.host_receive_ns.is_some());
+    for f in fixes.iter_mut() {
+        if let Some(h) = f.host_receive_ns {
+            f.time = Timestamp::gps(gps_of_host(h as f64 * 1e-9, leap_seconds));
+        }
+    }
+    before - fixes.len()
+}
+
+/// The GPS time base of a LiDAR data packet stamped on receipt
+/// (`time.lidar = "receive"`): `gps(host receive time) − µs past the hour
+/// + offset`, so the packet's first firing is at its receive time.
+pub fn received_packet_base(
+    host_ns: i64,
+    counter_us: u32,
+    leap_seconds: i32,
+    offset_s: f64,
+) -> f64 {
+    gps_of_host(host_ns as f64 * 1e-9, leap_seconds) - f64::from(counter_us) * 1e-6 + offset_s
+}
+
 /// The GPS time base of each LiDAR data packet under a host-clock mapping:
 /// `gps(mapping(sensor_s)) − µs past the hour`, so that the pipeline's
 /// `base + µs + firing offset` is the firing's GPS time.

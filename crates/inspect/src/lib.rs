@@ -25,6 +25,7 @@
 
 #![deny(unsafe_code, missing_docs)]
 
+pub mod chart;
 pub mod cloud;
 pub mod colormap;
 pub mod compare;

@@ -35,6 +35,7 @@ pub mod motion;
 pub mod rng;
 pub mod scene;
 pub mod simulation;
+pub mod truth_index;
 pub mod world;
 
 pub use error::{Error, Result};
@@ -43,4 +44,5 @@ pub use scene::Scene;
 pub use simulation::{
     LidarLogs, SimulatedLogs, Simulation, SimulationSummary, TimedMessage, TruthFile, TruthPoint,
 };
+pub use truth_index::TruthIndex;
 pub use world::{Hit, Ray, World};

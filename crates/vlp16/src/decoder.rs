@@ -37,6 +37,33 @@ pub enum ReturnSelection {
     Both,
 }
 
+/// Where each firing's beam points along the rotor's turn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum FiringAzimuth {
+    /// On the rotor line fitted over [`DecoderConfig::azimuth_fit_packets`]
+    /// packets, at the firing's own time (the default and the most exact).
+    #[default]
+    Rotor,
+    /// Block azimuths as the sensor rounded them (0.01°), each firing turned
+    /// from its block by its own time (the Velodyne manual's interpolation).
+    Blocks,
+    /// Every firing of a sequence at the sequence's first azimuth, as if the
+    /// 16 (32) lasers fired at once: the seed's simplification, for
+    /// comparison only (error d·√(2(1−cos α)), α = ω·k·2.304 µs).
+    PerSequence,
+}
+
+/// Which time each point carries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum FiringTime {
+    /// Each firing's own time from the model's timing table (the default).
+    #[default]
+    PerFiring,
+    /// Every point of a packet at the packet's timestamp (its first firing):
+    /// the seed's per-packet time, for comparison only.
+    PerPacket,
+}
+
 /// Decoding options.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DecoderConfig {
@@ -49,6 +76,10 @@ pub struct DecoderConfig {
     /// Packets over which the rotor's turn is fitted (1–9, odd): more
     /// packets average away more of the block azimuths' 0.01° rounding.
     pub azimuth_fit_packets: usize,
+    /// Where each firing points along the turn.
+    pub firing_azimuth: FiringAzimuth,
+    /// Which time each point carries.
+    pub firing_time: FiringTime,
 }
 
 impl Default for DecoderConfig {
@@ -58,6 +89,8 @@ impl Default for DecoderConfig {
             max_range_m: f64::INFINITY,
             returns: ReturnSelection::Both,
             azimuth_fit_packets: 5,
+            firing_azimuth: FiringAzimuth::Rotor,
+            firing_time: FiringTime::PerFiring,
         }
     }
 }
@@ -154,6 +187,8 @@ pub struct Decoder {
     channel_offset_s: [f64; CHANNELS_PER_BLOCK],
     /// Per channel: that offset as a fraction of the block period.
     channel_fraction: [f64; CHANNELS_PER_BLOCK],
+    /// Per channel: its sequence's start as a fraction of the block period.
+    sequence_fraction: [f64; CHANNELS_PER_BLOCK],
     block_period_us: f64,
 }
 
@@ -197,10 +232,13 @@ impl Decoder {
         let mut channel_laser = [0; CHANNELS_PER_BLOCK];
         let mut channel_offset_s = [0.0; CHANNELS_PER_BLOCK];
         let mut channel_fraction = [0.0; CHANNELS_PER_BLOCK];
+        let mut sequence_fraction = [0.0; CHANNELS_PER_BLOCK];
         for ch in 0..CHANNELS_PER_BLOCK {
             channel_laser[ch] = timing.laser_of_channel(ch);
             channel_offset_s[ch] = timing.channel_offset_us(ch) * 1e-6;
             channel_fraction[ch] = timing.channel_offset_us(ch) / block_period_us;
+            sequence_fraction[ch] =
+                (ch / timing.lasers) as f64 * timing.sequence_us / block_period_us;
         }
         Ok(Decoder {
             model,
@@ -210,6 +248,7 @@ impl Decoder {
             channel_laser,
             channel_offset_s,
             channel_fraction,
+            sequence_fraction,
             block_period_us,
         })
     }
@@ -380,7 +419,11 @@ impl Decoder {
         let mut channel_turn_cdeg = [0.0f64; CHANNELS_PER_BLOCK];
         for ch in 0..CHANNELS_PER_BLOCK {
             let laser = &self.lasers[self.channel_laser[ch]];
-            channel_turn_cdeg[ch] = step * self.channel_fraction[ch];
+            let fraction = match self.config.firing_azimuth {
+                FiringAzimuth::PerSequence => self.sequence_fraction[ch],
+                FiringAzimuth::Rotor | FiringAzimuth::Blocks => self.channel_fraction[ch],
+            };
+            channel_turn_cdeg[ch] = step * fraction;
             let angle = channel_turn_cdeg[ch] * CDEG_TO_RAD - laser.azimuth_correction_rad;
             (channel_sin[ch], channel_cos[ch]) = angle.sin_cos();
         }
@@ -390,11 +433,12 @@ impl Decoder {
 
         let returns = self.config.returns;
         for k in 0..azimuth_blocks {
-            let block_azimuth = if rotation.gap {
-                unwrapped_this[k]
-            } else {
-                rotation.at(k as f64)
-            };
+            let block_azimuth =
+                if rotation.gap || self.config.firing_azimuth == FiringAzimuth::Blocks {
+                    unwrapped_this[k]
+                } else {
+                    rotation.at(k as f64)
+                };
             let (sin_block, cos_block) = (block_azimuth * CDEG_TO_RAD).sin_cos();
             let block_azimuth_deg = (block_azimuth * 0.01).rem_euclid(360.0);
             let block_time_s = packet_time_s + (k as f64 * self.block_period_us) * 1e-6;
@@ -410,7 +454,10 @@ impl Decoder {
                     laser,
                     cos_a: cos_block * channel_cos[ch] - sin_block * channel_sin[ch],
                     sin_a: sin_block * channel_cos[ch] + cos_block * channel_sin[ch],
-                    time_s: block_time_s + self.channel_offset_s[ch],
+                    time_s: match self.config.firing_time {
+                        FiringTime::PerFiring => block_time_s + self.channel_offset_s[ch],
+                        FiringTime::PerPacket => packet_time_s,
+                    },
                     azimuth_deg: azimuth_deg as f32,
                 };
                 let a = first.channels[ch];

@@ -31,7 +31,9 @@ pub mod packet;
 pub mod points;
 
 pub use calibration::{Calibration, LaserCalibration};
-pub use decoder::{DecodeCounts, Decoder, DecoderConfig, ReturnSelection};
+pub use decoder::{
+    DecodeCounts, Decoder, DecoderConfig, FiringAzimuth, FiringTime, ReturnSelection,
+};
 pub use error::{Error, Result};
 pub use model::{FiringTiming, Model, ReturnMode};
 pub use packet::{DataPacket, FiringBlock, PositionPacket};
