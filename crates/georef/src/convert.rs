@@ -35,7 +35,7 @@ use crate::time_sync::{
     retime_fixes, stamp_attitudes_on_receipt, stamp_fixes_on_receipt,
 };
 use crate::trajectory::{
-    NoPose, OrientationInterp, PoseTrack, PositionInterp, TrackConfig, TrackStats,
+    LinearPoseSpan, NoPose, OrientationInterp, PoseTrack, PositionInterp, TrackConfig, TrackStats,
 };
 use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
 
@@ -216,6 +216,9 @@ impl OutputFrame {
     }
 }
 
+/// Longest span over which SLERP poses are taken as linear in time, seconds.
+pub const POSE_SPAN_S: f64 = 1e-4;
+
 /// The georeferencing chain, applied per point.
 pub struct GeorefStage<'a> {
     /// The trajectory.
@@ -242,13 +245,31 @@ impl PointStage for GeorefStage<'_> {
     ) {
         packer.reserve(out, batch.len());
         let mut cursor = self.track.cursor();
+        // SLERP poses come as short spans linear in time, exact at both
+        // ends and within micrometres in between (PoseCursor::linear_span):
+        // two exact poses per 100 µs instead of one per point.
+        let mut span: Option<LinearPoseSpan> = None;
         for i in 0..batch.len() {
             let p_lidar = Vector3::new(
                 f64::from(batch.x[i]),
                 f64::from(batch.y[i]),
                 f64::from(batch.z[i]),
             );
-            let pose = match cursor.interpolate(batch.time_s[i], self.orientation) {
+            let t = batch.time_s[i];
+            let p_vehicle = self.mount * p_lidar + self.lever_arm_m;
+            let pose = match self.orientation {
+                OrientationInterp::Slerp => match span {
+                    Some(s) if s.contains(t) => Ok(s),
+                    _ => cursor
+                        .linear_span(t, POSE_SPAN_S)
+                        .inspect(|s| span = Some(*s)),
+                }
+                .map(|s| s.vehicle_to_world(t, &p_vehicle)),
+                OrientationInterp::LinearBlendOfRotatedPoints => cursor
+                    .interpolate(t, self.orientation)
+                    .map(|p| p.vehicle_to_world(&p_vehicle)),
+            };
+            let enu = match pose {
                 Ok(p) => p,
                 Err(NoPose::OutsideTrack) => {
                     drops[DROP_OUTSIDE] += 1;
@@ -263,8 +284,6 @@ impl PointStage for GeorefStage<'_> {
                     continue;
                 }
             };
-            let p_vehicle = self.mount * p_lidar + self.lever_arm_m;
-            let enu = pose.vehicle_to_world(&p_vehicle);
             let Ok(xyz) = self.frame.from_enu(&enu) else {
                 drops[DROP_OUTSIDE] += 1;
                 continue;

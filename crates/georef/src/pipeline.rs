@@ -335,7 +335,11 @@ fn decode_range(
     let results: Vec<TaskOutput> = tasks
         .par_iter()
         .map(|&(a, b)| {
-            let mut batch = PointBatch::with_capacity((b - a) * 384);
+            // Each worker thread keeps its batch: its pages stay mapped from
+            // task to task (a fresh 3 MB batch per task cost ~10 % of the
+            // run in page faults and page clearing).
+            let mut batch = TASK_BATCH.with(|cell| cell.take());
+            batch.clear();
             let mut out = TaskOutput {
                 points: recycle.try_recv().unwrap_or_else(|_| packer.slab(0)),
                 counts: DecodeCounts::default(),
@@ -360,6 +364,7 @@ fn decode_range(
             out.points.clear();
             out.span = time_span(&batch.time_s);
             stage.process(&batch, packer, &mut out.points, &mut out.drops);
+            TASK_BATCH.with(|cell| cell.replace(batch));
             out
         })
         .collect();
@@ -384,6 +389,11 @@ fn decode_range(
         .send(slabs)
         .map_err(|_| Error::NoData("the cloud writer stopped early".into()))?;
     Ok(())
+}
+
+std::thread_local! {
+    /// The decoded points of the task a worker thread runs, reused.
+    static TASK_BATCH: std::cell::RefCell<PointBatch> = std::cell::RefCell::new(PointBatch::default());
 }
 
 fn time_span(times: &[f64]) -> Option<(f64, f64)> {

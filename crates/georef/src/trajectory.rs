@@ -86,7 +86,7 @@
 //! assert_eq!(cursor.pose_at(1000.25), Ok(pose));
 //! ```
 
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 use sensors::records::{
     AttitudeSample, FixPosition, FixQuality, PositionFix, ned_frd_euler_from_attitude,
 };
@@ -908,6 +908,38 @@ fn attitude_interval(
     }
 }
 
+/// A pose linear in time over a short span (see [`PoseCursor::linear_span`]):
+/// `R(t) = R₀ + s·ΔR`, `VRP(t) = p₀ + s·Δp`, `s = (t − start)/(end − start)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinearPoseSpan {
+    /// First GPS time of the span, seconds.
+    pub start_s: f64,
+    /// Last GPS time of the span, seconds (equal to `start_s` for a span of one instant).
+    pub end_s: f64,
+    inv_len: f64,
+    rotation: Matrix3<f64>,
+    rotation_rate: Matrix3<f64>,
+    position_enu_m: Vector3<f64>,
+    position_rate: Vector3<f64>,
+}
+
+impl LinearPoseSpan {
+    /// Whether `t_s` (GPS seconds) is inside the span.
+    #[inline(always)]
+    pub fn contains(&self, t_s: f64) -> bool {
+        t_s >= self.start_s && t_s <= self.end_s
+    }
+
+    /// ENU position (metres) at `t_s` of a point in the vehicle frame (FLU,
+    /// metres); `t_s` must be inside the span.
+    #[inline(always)]
+    pub fn vehicle_to_world(&self, t_s: f64, p_vehicle: &Vector3<f64>) -> Vector3<f64> {
+        let s = (t_s - self.start_s) * self.inv_len;
+        let r = self.rotation + self.rotation_rate * s;
+        self.position_enu_m + self.position_rate * s + r * p_vehicle
+    }
+}
+
 /// Fast pose queries on a [`PoseTrack`] at nearly sorted times: the cursor
 /// remembers the intervals of the last query, so a query in the same or the
 /// next interval costs no search (amortised O(1)); any other time falls back
@@ -947,6 +979,54 @@ impl PoseCursor<'_> {
                 }))
             }
         }
+    }
+
+    /// The pose from `t_s` over at most `max_len_s`, as a map linear in
+    /// time ([`LinearPoseSpan`]): exact at both ends, which lie inside one
+    /// attitude interval and one position interval, so that in between the
+    /// pose is smooth (one SLERP arc, one cubic) and its chord is within
+    /// d·φ²/8 of the arc for a point d metres from the VRP and a turn φ over
+    /// the span, plus |p''|·L²/8 of position. Over 100 µs at 2π rad/s and
+    /// 1 g that is 2.5 µm at 50 m. Errors as [`PoseCursor::pose_at`].
+    #[inline]
+    pub fn linear_span(
+        &mut self,
+        t_s: f64,
+        max_len_s: f64,
+    ) -> std::result::Result<LinearPoseSpan, NoPose> {
+        let (pi, sp, ai, sa) = self.locate_checked(t_s)?;
+        let track = self.track;
+        let pseg = &track.position[pi];
+        let aseg = &track.attitude[ai];
+        let p_end_s = track.position_times.get(pi + 1).copied().unwrap_or(t_s);
+        let a_end_s = track.attitude_times.get(ai + 1).copied().unwrap_or(t_s);
+        let end_s = (t_s + max_len_s).min(p_end_s).min(a_end_s).min(track.end_s);
+        let r0 = aseg.at(sa).to_rotation_matrix().into_inner();
+        let p0 = pseg.at(sp);
+        if end_s <= t_s {
+            return Ok(LinearPoseSpan {
+                start_s: t_s,
+                end_s: t_s,
+                inv_len: 0.0,
+                rotation: r0,
+                rotation_rate: Matrix3::zeros(),
+                position_enu_m: p0,
+                position_rate: Vector3::zeros(),
+            });
+        }
+        let sp1 = sp + (end_s - t_s) * pseg.inv_dt;
+        let sa1 = sa + (end_s - t_s) * aseg.inv_dt;
+        let r1 = aseg.at(sa1).to_rotation_matrix().into_inner();
+        let p1 = pseg.at(sp1);
+        Ok(LinearPoseSpan {
+            start_s: t_s,
+            end_s,
+            inv_len: 1.0 / (end_s - t_s),
+            rotation: r0,
+            rotation_rate: r1 - r0,
+            position_enu_m: p0,
+            position_rate: p1 - p0,
+        })
     }
 
     #[inline(always)]

@@ -759,3 +759,60 @@ fn a_1_hz_receiver_is_not_all_gaps_but_a_missing_second_still_is() {
     assert_eq!(track.pose_at(T0 + 4.5), Err(NoPose::Gap));
     assert!(track.pose_at(T0 + 8.5).is_ok());
 }
+
+#[test]
+fn linear_pose_spans_stay_within_micrometres_of_the_exact_pose() {
+    // A vehicle spinning at 2π rad/s on a 0.8 m circle with a noisy IMU
+    // (the angular rate jumps at every sample): spans never cross a sample,
+    // so inside one the pose is one smooth arc.
+    let w = std::f64::consts::TAU;
+    let motion = circle(0.8, w, Vector3::new(1.0, 2.0, 0.0));
+    let mut rng = SplitMix(9);
+    let att: Vec<_> = times(T0, 0.01, 301)
+        .map(|t| {
+            let jitter = UnitQuaternion::from_euler_angles(
+                0.004 * (rng.next_f64() - 0.5),
+                0.004 * (rng.next_f64() - 0.5),
+                0.01 * (rng.next_f64() - 0.5),
+            );
+            attitude(t, motion(t).1 * jitter)
+        })
+        .collect();
+    let fixes: Vec<_> = times(T0, 0.05, 61)
+        .map(|t| fix(t, motion(t).0, None))
+        .collect();
+    let track = PoseTrack::new(&config(), &att, &fixes).unwrap();
+    let mut exact = track.cursor();
+    let mut spans = track.cursor();
+    let point = Vector3::new(40.0, -25.0, 3.0); // 47 m from the VRP
+    let mut span = None;
+    let mut worst = 0.0f64;
+    let mut t = T0 + 0.000_3;
+    while t < T0 + 2.9 {
+        let s = match span {
+            Some(s) if georef::trajectory::LinearPoseSpan::contains(&s, t) => s,
+            _ => {
+                let s = spans.linear_span(t, 1e-4).unwrap();
+                span = Some(s);
+                s
+            }
+        };
+        assert!(s.end_s - s.start_s <= 1e-4 + 1e-12);
+        let a = s.vehicle_to_world(t, &point);
+        let b = exact.pose_at(t).unwrap().vehicle_to_world(&point);
+        worst = worst.max((a - b).norm());
+        t += 2.304e-6 * 7.0;
+    }
+    // d·φ²/8 with φ the turn over 100 µs: 2π rad/s plus the jitter's
+    // ±0.5 rad/s between samples.
+    let phi = (w + 1.0) * 1e-4;
+    let bound = point.norm() * phi * phi / 8.0;
+    println!(
+        "linear spans: worst {:.3} µm at 47 m (bound {:.3} µm)",
+        worst * 1e6,
+        bound * 1e6
+    );
+    assert!(worst < bound, "{worst} m");
+    // Outside the track or across a gap, a span is refused as a pose is.
+    assert_eq!(spans.linear_span(T0 - 1.0, 1e-4), Err(NoPose::OutsideTrack));
+}
