@@ -9,6 +9,8 @@ mod info;
 mod input;
 mod progress;
 mod quicklook;
+mod record;
+mod replay;
 mod simulate;
 mod sync;
 
@@ -38,6 +40,10 @@ enum Command {
     Simulate(simulate::SimulateArgs),
     /// Cloud-to-cloud or cloud-to-scene distances: RMS, percentiles, histogram, coverage.
     Compare(compare::CompareArgs),
+    /// Live capture of the LiDAR, IMU and GNSS streams into an MCAP session.
+    Record(record::RecordArgs),
+    /// Send a recorded session back out over UDP, serial ports or TCP, at 1×, N× or full speed.
+    Replay(replay::ReplayArgs),
     /// A top-down PNG of a cloud coloured by height, intensity or a dimension.
     Quicklook(quicklook::QuicklookArgs),
 }
@@ -63,6 +69,8 @@ fn main() -> ExitCode {
         Command::Simulate(args) => simulate::run(args),
         Command::Compare(args) => compare::run(args),
         Command::Quicklook(args) => quicklook::run(args),
+        Command::Record(args) => record::run(args),
+        Command::Replay(args) => replay::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

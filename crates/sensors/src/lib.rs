@@ -27,6 +27,9 @@ pub mod novatel;
 pub mod sbet;
 pub mod sbp;
 
+pub mod live;
+pub mod stream;
+
 pub use error::{Error, Result};
 pub use records::{AttitudeSample, FixPosition, FixQuality, PositionFix, TimeBase, Timestamp};
 pub use stats::{FramingStats, LogSummary};

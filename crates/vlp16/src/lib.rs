@@ -26,6 +26,7 @@ pub mod decoder;
 pub mod detect;
 pub mod encode;
 pub mod error;
+pub mod loss;
 pub mod model;
 pub mod packet;
 pub mod points;
