@@ -12,4 +12,5 @@ mod support;
 
 mod compare;
 mod info;
+mod record;
 mod simulate;

@@ -29,6 +29,8 @@ pub(crate) struct Resync<'a> {
     tail_start: Option<usize>,
     stats: FramingStats,
     done: bool,
+    /// Stop at the first incomplete frame (more bytes are coming).
+    incremental: bool,
 }
 
 impl<'a> Resync<'a> {
@@ -41,6 +43,16 @@ impl<'a> Resync<'a> {
             tail_start: None,
             stats: FramingStats::default(),
             done: false,
+            incremental: false,
+        }
+    }
+
+    /// A scan of bytes that more will follow: it stops at the first
+    /// incomplete frame (the tail), rather than looking for frames inside it.
+    pub(crate) fn incremental(bytes: &'a [u8]) -> Self {
+        Resync {
+            incremental: true,
+            ..Resync::new(bytes)
         }
     }
 
@@ -80,6 +92,10 @@ impl<'a> Resync<'a> {
                 }
                 Candidate::Incomplete => {
                     self.tail_start.get_or_insert(self.pos);
+                    if self.incremental {
+                        self.pos = self.bytes.len();
+                        break;
+                    }
                     self.pos += 1;
                 }
                 Candidate::NotAFrame => self.pos += 1,

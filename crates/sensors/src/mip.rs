@@ -252,6 +252,8 @@ pub struct MipFramer<'a> {
     pos: usize,
     stats: FramingStats,
     malformed: u64,
+    /// Stop at the first incomplete packet (more bytes are coming).
+    incremental: bool,
 }
 
 impl<'a> MipFramer<'a> {
@@ -262,6 +264,16 @@ impl<'a> MipFramer<'a> {
             pos: 0,
             stats: FramingStats::default(),
             malformed: 0,
+            incremental: false,
+        }
+    }
+
+    /// A framer over bytes that more will follow: it stops at the first
+    /// incomplete packet instead of looking for packets inside it.
+    pub(crate) fn incremental(data: &'a [u8]) -> Self {
+        MipFramer {
+            incremental: true,
+            ..MipFramer::new(data)
         }
     }
 
@@ -338,8 +350,11 @@ impl<'a> Iterator for MipFramer<'a> {
                 Err(()) => {
                     // Runs past the end: a truncated tail, unless a complete
                     // valid packet starts later inside it.
-                    let later =
-                        (self.pos + 1..d.len()).find(|&p| matches!(self.candidate(p), Ok(Some(_))));
+                    let later = if self.incremental {
+                        None
+                    } else {
+                        (self.pos + 1..d.len()).find(|&p| matches!(self.candidate(p), Ok(Some(_))))
+                    };
                     match later {
                         Some(p) => {
                             self.stats.skipped_bytes += (p - self.pos) as u64;

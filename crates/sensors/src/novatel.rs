@@ -469,6 +469,14 @@ impl<'a> Framer<'a> {
         }
     }
 
+    /// A framer over bytes that more will follow: it stops at the first
+    /// incomplete frame instead of looking for frames inside it.
+    pub(crate) fn incremental(bytes: &'a [u8]) -> Self {
+        Framer {
+            scan: Resync::incremental(bytes),
+        }
+    }
+
     /// Counts so far (final once iteration has ended).
     pub fn stats(&self) -> FramingStats {
         self.scan.stats()

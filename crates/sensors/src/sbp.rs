@@ -194,6 +194,8 @@ pub struct SbpFramer<'a> {
     data: &'a [u8],
     pos: usize,
     stats: FramingStats,
+    /// Stop at the first incomplete frame (more bytes are coming).
+    incremental: bool,
 }
 
 impl<'a> SbpFramer<'a> {
@@ -203,6 +205,16 @@ impl<'a> SbpFramer<'a> {
             data,
             pos: 0,
             stats: FramingStats::default(),
+            incremental: false,
+        }
+    }
+
+    /// A framer over bytes that more will follow: it stops at the first
+    /// incomplete frame instead of looking for frames inside it.
+    pub(crate) fn incremental(data: &'a [u8]) -> Self {
+        SbpFramer {
+            incremental: true,
+            ..SbpFramer::new(data)
         }
     }
 
@@ -259,8 +271,12 @@ impl<'a> Iterator for SbpFramer<'a> {
                 Err(()) => {
                     // Runs past the end: a truncated tail, unless a complete
                     // valid frame starts inside it.
-                    let later = (self.pos + 1..d.len())
-                        .find(|&p| d[p] == PREAMBLE && matches!(self.candidate(p), Ok(Some(_))));
+                    let later = if self.incremental {
+                        None
+                    } else {
+                        (self.pos + 1..d.len())
+                            .find(|&p| d[p] == PREAMBLE && matches!(self.candidate(p), Ok(Some(_))))
+                    };
                     match later {
                         Some(p) => {
                             self.stats.skipped_bytes += (p - self.pos) as u64;

@@ -138,7 +138,7 @@ impl StreamFramer {
 
     fn scan(&mut self, at_end: bool, mut emit: impl FnMut(&[u8])) {
         self.found.clear();
-        let (stats_at_end, tail) = frame_all(self.protocol, &self.buffer, &mut self.found);
+        let (stats_at_end, tail) = frame_all(self.protocol, &self.buffer, at_end, &mut self.found);
         let len = self.buffer.len();
         // A text frame right at the end may still get its `\r\n`.
         let mut keep_from = len - tail.min(len);
@@ -171,15 +171,22 @@ impl StreamFramer {
 }
 
 /// Frames the whole buffer; returns the final counts and the length of the
-/// truncated tail (bytes of an incomplete frame at the end).
+/// truncated tail (bytes of an incomplete frame at the end). Before the end
+/// of the stream (`at_end` false) the scan stops at the first incomplete
+/// frame, so that no frame is looked for inside one that is still arriving.
 fn frame_all(
     protocol: DeviceProtocol,
     data: &[u8],
+    at_end: bool,
     found: &mut Vec<Found>,
 ) -> (FramingStats, usize) {
     let stats = match protocol {
         DeviceProtocol::Mip => {
-            let mut framer = crate::mip::MipFramer::new(data);
+            let mut framer = if at_end {
+                crate::mip::MipFramer::new(data)
+            } else {
+                crate::mip::MipFramer::incremental(data)
+            };
             while let Some(p) = framer.next() {
                 found.push(Found {
                     start: p.offset() as usize,
@@ -191,7 +198,11 @@ fn frame_all(
             framer.stats()
         }
         DeviceProtocol::Sbp => {
-            let mut framer = crate::sbp::SbpFramer::new(data);
+            let mut framer = if at_end {
+                crate::sbp::SbpFramer::new(data)
+            } else {
+                crate::sbp::SbpFramer::incremental(data)
+            };
             while let Some(f) = framer.next() {
                 found.push(Found {
                     start: f.offset() as usize,
@@ -203,7 +214,11 @@ fn frame_all(
             framer.stats()
         }
         DeviceProtocol::Nmea => {
-            let mut framer = crate::nmea::Framer::new(data);
+            let mut framer = if at_end {
+                crate::nmea::Framer::new(data)
+            } else {
+                crate::nmea::Framer::incremental(data)
+            };
             while let Some(s) = framer.next() {
                 found.push(Found {
                     start: s.offset as usize,
@@ -215,7 +230,11 @@ fn frame_all(
             framer.stats()
         }
         DeviceProtocol::Novatel => {
-            let mut framer = crate::novatel::Framer::new(data);
+            let mut framer = if at_end {
+                crate::novatel::Framer::new(data)
+            } else {
+                crate::novatel::Framer::incremental(data)
+            };
             while let Some(m) = framer.next() {
                 found.push(Found {
                     start: m.offset as usize,
