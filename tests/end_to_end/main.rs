@@ -12,5 +12,6 @@ mod support;
 
 mod compare;
 mod info;
+mod record;
 mod simulate;
 mod study;
