@@ -55,17 +55,7 @@ fn measure(model: Model, mode: ReturnMode, rpm: f64, packets: usize) -> Errors {
             ]
         },
     );
-    let decoder = Decoder::new(model, DecoderConfig::default());
-    let views: Vec<&DataPacket> = encoded
-        .iter()
-        .map(|b| DataPacket::from_bytes(b).unwrap())
-        .collect();
-    let mut batch = PointBatch::default();
-    for i in 0..views.len() {
-        decoder
-            .decode_in_context(&views, i, 0.0, &mut batch)
-            .unwrap();
-    }
+    let batch = decode_with(model, &encoded, DecoderConfig::default());
     // Every firing has exactly one echo, so decoded points follow firing order.
     assert_eq!(batch.len(), truth.len());
     let mut errors: Vec<f64> = batch
