@@ -5,6 +5,8 @@
 //!
 //! - [`vlp16`]: zero-copy Velodyne packet views, models, calibration, timing
 //!   and sensor-frame points.
+//! - [`ibeo`]: the Ibeo LUX / SICK LD-MRS protocol (framing, scans,
+//!   encoders, sensor-frame points).
 //! - [`sensors`]: containers (pcap, pcapng, MCAP) and device protocols (MIP,
 //!   SBP, NovAtel, NMEA, SBET, CSV).
 //! - [`georef`]: time synchronisation, trajectories, frames, geodesy and the
@@ -12,5 +14,6 @@
 #![deny(unsafe_code, missing_docs)]
 
 pub use georef;
+pub use ibeo;
 pub use sensors;
 pub use vlp16;
