@@ -248,6 +248,11 @@ impl<'a> Iterator for MessageReader<'a> {
 /// come, take the complete messages out. Offsets are stream offsets (bytes
 /// since the first push).
 ///
+/// A header whose message has not fully arrived holds the scan until it
+/// has (at most [`MAX_PAYLOAD_SIZE`] bytes later). At the end of the stream
+/// call [`StreamFramer::finish`] and take the last messages: it then cuts
+/// exactly what [`MessageReader`] cuts from the whole stream.
+///
 /// ```
 /// let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"),
 ///     "/../../../shared/data/ibeo/ldmrs_scan_2202_139pts.idc")).unwrap();
@@ -259,8 +264,10 @@ impl<'a> Iterator for MessageReader<'a> {
 ///         scans += usize::from(msg.scan().unwrap().scan_number() == 936);
 ///     }
 /// }
+/// framer.finish();
+/// assert!(framer.next_message().is_none());
 /// assert_eq!(scans, 1);
-/// assert_eq!(framer.finish().messages, 1);
+/// assert_eq!(framer.counts().messages, 1);
 /// ```
 #[derive(Debug, Clone, Default)]
 pub struct StreamFramer {
@@ -268,6 +275,10 @@ pub struct StreamFramer {
     /// Stream offset of `buf[0]`.
     base: u64,
     scanner: Scanner,
+    /// No more bytes will come.
+    ended: bool,
+    /// The end-of-stream accounting is done.
+    done: bool,
 }
 
 impl StreamFramer {
@@ -276,23 +287,34 @@ impl StreamFramer {
         StreamFramer::default()
     }
 
-    /// Appends the next bytes of the stream.
+    /// Appends the next bytes of the stream (ignored after [`StreamFramer::finish`]).
     pub fn push(&mut self, chunk: &[u8]) {
+        if self.ended {
+            return;
+        }
         self.compact();
         self.buf.extend_from_slice(chunk);
     }
 
     /// The next complete message, if one is buffered.
     pub fn next_message(&mut self) -> Option<Message<'_>> {
+        if self.done {
+            return None;
+        }
         loop {
-            match self.scanner.step(&self.buf, false) {
+            match self.scanner.step(&self.buf, self.ended) {
                 Step::Message(k, len) => {
                     let bytes = &self.buf[k..k + len];
                     if let Ok(m) = Message::parse(bytes, self.base + k as u64) {
                         return Some(m);
                     }
                 }
-                Step::NeedMore | Step::End => return None,
+                Step::NeedMore => return None,
+                Step::End => {
+                    self.scanner.finish(self.buf.len());
+                    self.done = true;
+                    return None;
+                }
             }
         }
     }
@@ -302,22 +324,18 @@ impl StreamFramer {
         self.buf.len() - self.scanner.pos.min(self.buf.len())
     }
 
-    /// Counts so far.
+    /// Counts so far (final once [`StreamFramer::next_message`] returned
+    /// `None` after [`StreamFramer::finish`]).
     pub fn counts(&self) -> FramingCounts {
         self.scanner.counts
     }
 
-    /// Ends the stream: what is still buffered counts as a truncated tail
-    /// (from an incomplete message) or as skipped. Returns the final counts.
-    pub fn finish(&mut self) -> FramingCounts {
-        // Any complete messages left are the caller's to take first; finish
-        // frames nothing more, it only accounts.
-        if let Some(k) = find_magic(&self.buf, self.scanner.pos) {
-            self.scanner.tail_start = Some(k);
-        }
-        self.scanner.finish(self.buf.len());
-        self.compact();
-        self.scanner.counts
+    /// Ends the stream: no more bytes come. Messages still buffered (behind
+    /// a header that will now never complete) are handed out by
+    /// [`StreamFramer::next_message`]; what is left counts as a truncated
+    /// tail (from an incomplete message) or as skipped.
+    pub fn finish(&mut self) {
+        self.ended = true;
     }
 
     /// Drops the bytes before the scan position, accounting skipped ones.

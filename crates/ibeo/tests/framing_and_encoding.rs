@@ -228,7 +228,9 @@ fn a_cut_last_message_is_a_truncated_tail() {
         n += 1;
     }
     assert_eq!(n, 3);
-    let c = framer.finish();
+    framer.finish();
+    assert!(framer.next_message().is_none());
+    let c = framer.counts();
     assert_eq!(
         (c.messages, c.truncated_tail_bytes, c.skipped_bytes),
         (3, 30, 0)
@@ -257,7 +259,39 @@ fn chunked_stream_matches_whole_input_at_every_chunk_size() {
                 got.push((m.offset(), m.payload().to_vec()));
             }
         }
+        framer.finish();
+        while let Some(m) = framer.next_message() {
+            got.push((m.offset(), m.payload().to_vec()));
+        }
         assert_eq!(got, whole, "chunk {chunk}");
-        assert_eq!(framer.finish(), whole_counts, "chunk {chunk}");
+        assert_eq!(framer.counts(), whole_counts, "chunk {chunk}");
     }
+}
+
+/// Fuzz find (ibeo_framer): a header whose size runs past the end held the
+/// stream framer, while the whole-input reader moved on to a later message.
+#[test]
+fn fuzz_stream_framer_takes_messages_behind_an_unfinished_header() {
+    let (bytes, _) = file();
+    let mut input = vec![
+        0xAF, 0xFE, 0xC0, 0xC2, 0, 0, 0, 0, 0, 0, 0x10, 0, 0, 0, 0x22, 0x02,
+    ];
+    input.extend_from_slice(&[0; 8]);
+    input.extend_from_slice(&bytes);
+    let whole: Vec<u64> = MessageReader::new(&input).map(|m| m.offset()).collect();
+    assert_eq!(whole.len(), 4);
+    let mut framer = StreamFramer::new();
+    let mut got = Vec::new();
+    for c in input.chunks(7) {
+        framer.push(c);
+        while let Some(m) = framer.next_message() {
+            got.push(m.offset());
+        }
+    }
+    assert!(got.is_empty(), "held by the 4096-byte header");
+    framer.finish();
+    while let Some(m) = framer.next_message() {
+        got.push(m.offset());
+    }
+    assert_eq!(got, whole);
 }

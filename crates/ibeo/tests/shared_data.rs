@@ -302,8 +302,10 @@ fn every_file_frames_the_same_in_chunks() {
                     got.push((m.offset(), m.len()));
                 }
             }
+            framer.finish();
+            assert!(framer.next_message().is_none());
             assert_eq!(got, whole, "{name} in chunks of {chunk}");
-            assert_eq!(framer.finish().skipped_bytes, 0);
+            assert_eq!(framer.counts().skipped_bytes, 0);
         }
     }
 }

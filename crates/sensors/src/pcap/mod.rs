@@ -13,7 +13,10 @@
 //!   beside UDP);
 //! - [`UdpDatagrams`] keeps the UDP datagrams whose destination port passes a
 //!   [`PortFilter`], yielding [`UdpDatagram`]s and counting everything else
-//!   in [`UdpStats`].
+//!   in [`UdpStats`];
+//! - [`TcpSegments`] keeps the TCP segments from or to a set of ports, and
+//!   [`TcpReassembler`] puts each stream back in order (retransmissions and
+//!   overlaps dropped, gaps reported).
 //!
 //! A cut final record or a broken container structure ends iteration with one
 //! [`crate::Error`] naming the byte offset; frames whose contents are corrupt
@@ -29,15 +32,21 @@ mod classic;
 mod ip;
 mod link;
 mod pcapng;
+mod tcp;
 mod udp;
 mod writer;
 
 pub use ip::{FRAGMENT_TIMEOUT_NS, IpPacket, IpPackets, IpStats, MAX_FRAGMENT_SETS};
 pub use link::LinkType;
+pub use tcp::{
+    FlowId, FlowStats, MAX_PENDING_BYTES, StreamEvent, TcpReassembler, TcpSegment, TcpSegments,
+    TcpStats, tcp_flags,
+};
 pub use udp::{PortFilter, UdpDatagram, UdpDatagrams, UdpStats};
 pub use writer::{
-    Ipv4Header, Ipv6Header, PcapWriter, PcapngWriter, encode_ethernet_header, encode_udp_header,
-    encode_udp_ipv4_ethernet, ipv4_header_checksum, udp_ipv4_ethernet_frame,
+    Ipv4Header, Ipv6Header, PcapWriter, PcapngWriter, TcpHeader, encode_ethernet_header,
+    encode_tcp_ipv4_ethernet, encode_udp_header, encode_udp_ipv4_ethernet, ipv4_header_checksum,
+    udp_ipv4_ethernet_frame,
 };
 
 use crate::error::{Error, Result};
@@ -280,6 +289,12 @@ impl<'a> Capture<'a> {
     /// Iterates the IP packets (all protocols), fragments reassembled.
     pub fn ip_packets(&self) -> IpPackets<'a> {
         IpPackets::new(self.frames())
+    }
+
+    /// Iterates the TCP segments from or to any of `ports` (every segment
+    /// when `ports` is empty).
+    pub fn tcp_segments(&self, ports: &[u16]) -> TcpSegments<'a> {
+        TcpSegments::new(self.ip_packets(), ports.to_vec())
     }
 
     /// Iterates the UDP datagrams whose destination port passes `filter`.

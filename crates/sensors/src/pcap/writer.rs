@@ -463,3 +463,47 @@ pub fn udp_ipv4_ethernet_frame(
     encode_udp_ipv4_ethernet(&mut out, src, dst, vlan_id, payload)?;
     Ok(out)
 }
+
+/// Fields of a 20-byte TCP header (no options) to encode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TcpHeader {
+    /// Sequence number of the first payload byte (of the SYN when SYN is set).
+    pub seq: u32,
+    /// Acknowledgement number.
+    pub ack: u32,
+    /// Flag bits (see [`super::tcp_flags`]).
+    pub flags: u8,
+    /// Receive window, bytes.
+    pub window: u16,
+}
+
+/// Appends an Ethernet/IPv4/TCP frame carrying `payload` from `src` to `dst`
+/// (DF set, TTL 64, valid IPv4 header checksum, TCP checksum 0: not computed).
+pub fn encode_tcp_ipv4_ethernet(
+    out: &mut Vec<u8>,
+    src: SocketAddrV4,
+    dst: SocketAddrV4,
+    tcp: &TcpHeader,
+    payload: &[u8],
+) -> Result<()> {
+    let tcp_len = payload.len() + 20;
+    if tcp_len + 20 > usize::from(u16::MAX) {
+        return Err(bad_input(
+            "TCP segment",
+            0,
+            format!("payload of {} bytes", payload.len()),
+        ));
+    }
+    encode_ethernet_header(out, BROADCAST_MAC, SENSOR_MAC, &[], ETHERTYPE_IPV4);
+    Ipv4Header::new(*src.ip(), *dst.ip(), 6).encode(out, tcp_len)?;
+    out.extend_from_slice(&src.port().to_be_bytes());
+    out.extend_from_slice(&dst.port().to_be_bytes());
+    out.extend_from_slice(&tcp.seq.to_be_bytes());
+    out.extend_from_slice(&tcp.ack.to_be_bytes());
+    out.push(5 << 4);
+    out.push(tcp.flags);
+    out.extend_from_slice(&tcp.window.to_be_bytes());
+    out.extend_from_slice(&[0, 0, 0, 0]);
+    out.extend_from_slice(payload);
+    Ok(())
+}
