@@ -6,6 +6,7 @@ mod accuracy;
 mod convert;
 mod decode;
 mod fixtures;
+mod ibeo;
 mod peers;
 mod reference_pcd;
 mod support;

@@ -1,4 +1,5 @@
-//! `lidar-georef decode`: Velodyne packets to a cloud in the LiDAR frame.
+//! `lidar-georef decode`: Velodyne packets or Ibeo LUX scans to a cloud in
+//! the LiDAR frame.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -6,6 +7,10 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use georef::capture_scan::scan_capture_with_progress;
+use georef::ibeo_cloud::{
+    IbeoCloudTime, IbeoDecodeOptions, IbeoDecodeSummary, decode_ibeo_to_cloud,
+};
+use georef::ibeo_input::{IbeoContainer, IbeoInputOptions, detect_ibeo};
 use georef::sensor_cloud::{CloudTime, DecodeOptions, DecodeSummary, decode_to_cloud};
 use georef::velodyne_input::InputOptions;
 use serde_json::json;
@@ -13,6 +18,15 @@ use vlp16::{Calibration, DecoderConfig, Model, ReturnSelection};
 
 use crate::input::InputBytes;
 use crate::progress::bytes_bar;
+
+/// Which Ibeo layer is the lowest beam (the sources disagree).
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum LayerOrderArg {
+    /// Layer 0 at −1.2° (Ibeo SDK, SICK, snark).
+    Layer0Lowest,
+    /// Layer 0 at +1.2°.
+    Layer0Highest,
+}
 
 /// Which returns to keep.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -27,7 +41,8 @@ pub enum ReturnArg {
 
 #[derive(Debug, Args)]
 pub struct DecodeArgs {
-    /// Capture with Velodyne packets (pcap or pcapng; recognised by content).
+    /// Capture with Velodyne packets (pcap, pcapng, MCAP) or Ibeo LUX scans
+    /// (.idc, pcap/pcapng of the TCP stream, MCAP `/lidar/ibeo`); recognised by content.
     pub input: PathBuf,
     /// Output cloud, .las or .laz.
     #[arg(short, long)]
@@ -53,6 +68,12 @@ pub struct DecodeArgs {
     /// UDP destination port of position packets.
     #[arg(long, default_value_t = 8308)]
     pub position_port: u16,
+    /// TCP port of an Ibeo LUX in a capture.
+    #[arg(long, default_value_t = 12002)]
+    pub ibeo_port: u16,
+    /// Ibeo layer numbering: which layer is the lowest beam.
+    #[arg(long, value_enum, default_value_t = LayerOrderArg::Layer0Lowest)]
+    pub ibeo_layer_order: LayerOrderArg,
     /// GPS − UTC in seconds (default: from the leap-second table at the capture's date).
     #[arg(long)]
     pub leap_seconds: Option<i32>,
@@ -71,6 +92,12 @@ pub fn run(args: DecodeArgs) -> Result<()> {
     }
     let input = InputBytes::open(&args.input)?;
     let bytes = input.bytes();
+    let ibeo_options = IbeoInputOptions {
+        tcp_port: args.ibeo_port,
+    };
+    if sensors::detect::container_magic(bytes) == Some(sensors::detect::Format::IbeoIdc) {
+        return run_ibeo(&args, &input, IbeoContainer::Idc, started);
+    }
     let input_options = InputOptions {
         data_port: args.data_port,
         position_port: args.position_port,
@@ -79,6 +106,13 @@ pub fn run(args: DecodeArgs) -> Result<()> {
         input.release_before(done.saturating_sub(16 << 20))
     })
     .with_context(|| format!("{}", args.input.display()))?;
+    // No Velodyne packets: an Ibeo LUX stream in the capture or session?
+    if scan.model.is_none()
+        && args.model.is_none()
+        && let Some(container) = detect_ibeo(bytes, ibeo_options)
+    {
+        return run_ibeo(&args, &input, container, started);
+    }
     let model = args.model.as_deref().map(Model::from_name).transpose()?;
     let calibration = match &args.calibration {
         Some(path) => {
@@ -246,6 +280,163 @@ fn print_summary(
             )
         }
         _ => {}
+    }
+    if s.cloud.points > 0 {
+        println!(
+            "  bounds         x {:.3}…{:.3}  y {:.3}…{:.3}  z {:.3}…{:.3} m",
+            s.cloud.min[0],
+            s.cloud.max[0],
+            s.cloud.min[1],
+            s.cloud.max[1],
+            s.cloud.min[2],
+            s.cloud.max[2]
+        );
+    }
+    println!(
+        "  rate           {:.1} M points/s ({elapsed:.3} s)",
+        s.cloud.points as f64 / elapsed.max(1e-9) / 1e6
+    );
+}
+
+/// `decode` of an Ibeo LUX input.
+fn run_ibeo(
+    args: &DecodeArgs,
+    input: &InputBytes,
+    container: IbeoContainer,
+    started: Instant,
+) -> Result<()> {
+    let bytes = input.bytes();
+    let options = IbeoDecodeOptions {
+        input: IbeoInputOptions {
+            tcp_port: args.ibeo_port,
+        },
+        points: ibeo::PointConfig {
+            layer_order: match args.ibeo_layer_order {
+                LayerOrderArg::Layer0Lowest => ibeo::LayerOrder::Layer0Lowest,
+                LayerOrderArg::Layer0Highest => ibeo::LayerOrder::Layer0Highest,
+            },
+            min_range_m: args.min_range,
+            max_range_m: args.max_range,
+        },
+        leap_seconds: args.leap_seconds,
+    };
+    let quiet = args.quiet || args.json;
+    let bar = bytes_bar(bytes.len() as u64, quiet, "decode");
+    let summary = decode_ibeo_to_cloud(bytes, container, &options, &args.output, &|done| {
+        bar.set_position(done);
+    })
+    .with_context(|| {
+        format!(
+            "decoding {} into {}",
+            args.input.display(),
+            args.output.display()
+        )
+    })?;
+    bar.finish_and_clear();
+    let elapsed = started.elapsed().as_secs_f64();
+    if let Some(bad) = &summary.first_bad_message
+        && !args.json
+    {
+        eprintln!(
+            "warning: {}: {} undecodable message(s) skipped; the first, at {}: {}",
+            args.input.display(),
+            summary.bad_messages,
+            bad.place,
+            bad.reason
+        );
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&ibeo_summary_json(args, &summary, elapsed))?
+        );
+    } else {
+        print_ibeo_summary(args, &summary, elapsed);
+    }
+    Ok(())
+}
+
+fn ibeo_summary_json(args: &DecodeArgs, s: &IbeoDecodeSummary, elapsed: f64) -> serde_json::Value {
+    let f = &s.input.framing;
+    json!({
+        "input": args.input,
+        "output": args.output,
+        "container": s.container.name(),
+        "model": "Ibeo LUX",
+        "scans": s.scans,
+        "points_in": s.points.points + s.points.zero_distance + s.points.out_of_range,
+        "points_out": s.cloud.points,
+        "dropped": {
+            "zero_distance": s.points.zero_distance,
+            "out_of_range": s.points.out_of_range,
+            "bad_messages": s.bad_messages,
+        },
+        "first_bad_message": s.first_bad_message.as_ref().map(|b| json!({"at": b.place.to_string(), "reason": b.reason})),
+        "framing": {
+            "messages": f.messages,
+            "skipped_bytes": f.skipped_bytes,
+            "rejected_headers": f.rejected_headers,
+            "truncated_tail_bytes": f.truncated_tail_bytes,
+            "previous_size_mismatches": f.previous_size_mismatches,
+        },
+        "tcp": s.input.tcp.map(|t| json!({
+            "segments": t.segments,
+            "streams": t.streams,
+            "bytes": t.bytes,
+            "retransmitted_segments": t.retransmitted_segments,
+            "duplicate_bytes": t.duplicate_bytes,
+            "out_of_order_segments": t.out_of_order_segments,
+            "gaps": t.gaps,
+            "gap_bytes": t.gap_bytes,
+        })),
+        "container_error": s.input.container_error,
+        "time": match s.time {
+            IbeoCloudTime::Gps { leap_seconds } => json!({"kind": "gps", "leap_seconds": leap_seconds}),
+            IbeoCloudTime::SincePowerOn => json!({"kind": "sensor-seconds-since-power-on"}),
+        },
+        "time_span_s": s.time_span_s.map(|(a, b)| json!([a, b])),
+        "bounds": {"min": s.cloud.min, "max": s.cloud.max},
+        "elapsed_s": elapsed,
+        "points_per_s": s.cloud.points as f64 / elapsed.max(1e-9),
+    })
+}
+
+fn print_ibeo_summary(args: &DecodeArgs, s: &IbeoDecodeSummary, elapsed: f64) {
+    println!(
+        "decoded {} → {}",
+        args.input.display(),
+        args.output.display()
+    );
+    println!("  model          Ibeo LUX ({})", s.container.name());
+    println!(
+        "  scans          {} ({} messages framed, {} skipped bytes, {} truncated tail bytes)",
+        s.scans,
+        s.input.framing.messages,
+        s.input.framing.skipped_bytes,
+        s.input.framing.truncated_tail_bytes
+    );
+    if let Some(t) = s.input.tcp {
+        println!(
+            "  tcp            {} segments, {} streams, {} retransmitted, {} gaps ({} bytes missing)",
+            t.segments, t.streams, t.retransmitted_segments, t.gaps, t.gap_bytes
+        );
+    }
+    println!("  points out     {}", s.cloud.points);
+    println!(
+        "  dropped        {} zero distance, {} out of range, {} bad messages",
+        s.points.zero_distance, s.points.out_of_range, s.bad_messages
+    );
+    if let Some((a, b)) = s.time_span_s {
+        match s.time {
+            IbeoCloudTime::Gps { leap_seconds } => println!(
+                "  time           GPS {a:.6} – {b:.6} s ({:.3} s; leap seconds {leap_seconds})",
+                b - a
+            ),
+            IbeoCloudTime::SincePowerOn => println!(
+                "  time           {a:.6} – {b:.6} s since sensor power-on ({:.3} s; clock never set: relative)",
+                b - a
+            ),
+        }
     }
     if s.cloud.points > 0 {
         println!(

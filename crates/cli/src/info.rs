@@ -11,6 +11,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use georef::capture_scan::{CaptureScan, scan_capture};
+use georef::ibeo_cloud::{IbeoSummary, summarize_ibeo};
+use georef::ibeo_input::{IbeoContainer, IbeoInputOptions, detect_ibeo};
 use georef::velodyne_input::InputOptions;
 use sensors::detect::{Format, detect_with_evidence};
 use sensors::mcap::SessionSummary;
@@ -34,6 +36,9 @@ pub struct InfoArgs {
     /// UDP destination port of Velodyne position packets.
     #[arg(long, default_value_t = 8308)]
     pub position_port: u16,
+    /// TCP port of an Ibeo LUX in a capture.
+    #[arg(long, default_value_t = 12002)]
+    pub ibeo_port: u16,
     /// Print one JSON object per input (an array for several).
     #[arg(long)]
     pub json: bool,
@@ -100,19 +105,35 @@ fn describe(bytes: &[u8], args: &InfoArgs) -> Result<Value> {
                 position_port: args.position_port,
             };
             let scan = scan_capture(bytes, options)?;
-            capture_json(&scan)
+            match ibeo_in_capture(bytes, &scan, args)? {
+                Some(report) => report,
+                None => capture_json(&scan),
+            }
         }
-        Format::Mcap => session_json(&sensors::mcap::summarize(bytes)?),
+        Format::Mcap => {
+            let mut report = session_json(&sensors::mcap::summarize(bytes)?);
+            let ibeo_options = IbeoInputOptions {
+                tcp_port: args.ibeo_port,
+            };
+            if let Some(IbeoContainer::Mcap) = detect_ibeo(bytes, ibeo_options) {
+                report["ibeo"] =
+                    ibeo_json(&summarize_ibeo(bytes, IbeoContainer::Mcap, ibeo_options)?);
+            }
+            report
+        }
         Format::Mip => log_json(&sensors::mip::summarize(bytes)),
         Format::Sbp => log_json(&sensors::sbp::summarize(bytes)),
         Format::Novatel => log_json(&sensors::novatel::summarize(bytes)),
         Format::Nmea => log_json(&sensors::nmea::summarize(bytes)),
         Format::Sbet => log_json(&sensors::sbet::summarize(bytes)),
         Format::Csv => log_json(&sensors::csv::summarize(bytes)),
-        Format::IbeoIdc => bail!(
-            "recognised as an Ibeo IDC/LUX recording ({}), but its summary is not available yet",
-            detection.reason
-        ),
+        Format::IbeoIdc => ibeo_json(&summarize_ibeo(
+            bytes,
+            IbeoContainer::Idc,
+            IbeoInputOptions {
+                tcp_port: args.ibeo_port,
+            },
+        )?),
     };
     report["detected_by"] = json!(detection.reason);
     Ok(report)
@@ -170,6 +191,90 @@ fn capture_json(scan: &CaptureScan) -> Value {
         "pps": scan.pps,
         "nmea": {"valid": scan.nmea_valid, "invalid": scan.nmea_invalid},
         "container_error": scan.container_error,
+    })
+}
+
+// ------------------------------------------------------------- Ibeo LUX
+
+/// An Ibeo report for a capture without Velodyne packets but with a LUX TCP stream.
+fn ibeo_in_capture(bytes: &[u8], scan: &CaptureScan, args: &InfoArgs) -> Result<Option<Value>> {
+    if scan.counts.data_payloads > 0 {
+        return Ok(None);
+    }
+    let options = IbeoInputOptions {
+        tcp_port: args.ibeo_port,
+    };
+    match detect_ibeo(bytes, options) {
+        Some(container) => Ok(Some(ibeo_json(&summarize_ibeo(bytes, container, options)?))),
+        None => Ok(None),
+    }
+}
+
+fn ibeo_json(s: &IbeoSummary) -> Value {
+    let f = &s.input.framing;
+    let counts = |m: &std::collections::BTreeMap<&'static str, u64>| {
+        Value::Object(m.iter().map(|(k, v)| ((*k).to_owned(), json!(v))).collect())
+    };
+    json!({
+        "format": s.container.name(),
+        "kind": "ibeo-lux",
+        "model": "Ibeo LUX / SICK LD-MRS (0x2202 scans)",
+        "messages": counts(&s.data_types),
+        "framing": {
+            "messages": f.messages,
+            "skipped_bytes": f.skipped_bytes,
+            "rejected_headers": f.rejected_headers,
+            "truncated_tail_bytes": f.truncated_tail_bytes,
+            "previous_size_mismatches": f.previous_size_mismatches,
+        },
+        "tcp": s.input.tcp.map(|t| json!({
+            "segments": t.segments,
+            "streams": t.streams,
+            "bytes": t.bytes,
+            "retransmitted_segments": t.retransmitted_segments,
+            "duplicate_bytes": t.duplicate_bytes,
+            "out_of_order_segments": t.out_of_order_segments,
+            "gaps": t.gaps,
+            "gap_bytes": t.gap_bytes,
+        })),
+        "scans": s.scans,
+        "missing_scans": s.missing_scans,
+        "scan_rate_hz": s.scan_rate_hz,
+        "points": s.points,
+        "points_per_layer": s.points_per_layer,
+        "points_per_echo": s.points_per_echo,
+        "layers": s.points_per_layer.iter().filter(|&&n| n > 0).count(),
+        "echoes": s.points_per_echo.iter().filter(|&&n| n > 0).count(),
+        "flagged_points": {
+            "transparent": s.flagged[0],
+            "clutter": s.flagged[1],
+            "ground": s.flagged[2],
+            "dirt": s.flagged[3],
+        },
+        "mirror_side_scans": {"front": s.mirror_sides[0], "rear": s.mirror_sides[1]},
+        "angle_range_deg": s.angle_range_deg.map(|(a, b)| json!([a, b])),
+        "scanner_status_bits": format!("{:#06x}", s.status_bits),
+        "sensor_time": {
+            "synchronised": s.clock_synchronised,
+            // UNIX seconds when synchronised, else seconds since power-on.
+            "first_scan_s": s.time_span_s.map(|(a, _)| if s.clock_synchronised { a } else { a + ibeo::ntp::NTP_UNIX_OFFSET_S as f64 }),
+            "span_s": s.time_span_s.map(|(a, b)| b - a),
+            "note": if s.clock_synchronised { "NTP time set on the sensor: UNIX seconds (UTC)" } else { "sensor clock never set: seconds since power-on" },
+        },
+        "bad_messages": s.bad_messages,
+        "first_bad_message": s.first_bad_message.as_ref().map(|b| json!({"at": b.place.to_string(), "reason": b.reason})),
+        "errors_warnings_0x2030": {
+            "messages": s.errors_warnings.messages,
+            "errors": counts(&s.errors_warnings.errors),
+            "warnings": counts(&s.errors_warnings.warnings),
+        },
+        "vehicle_state_0x2805": {
+            "messages": s.vehicle_states.messages,
+            "velocity_range_m_s": s.vehicle_states.velocity_range_m_s.map(|(a, b)| json!([a, b])),
+            "max_abs_yaw_rate_rad_s": s.vehicle_states.max_abs_yaw_rate_rad_s,
+            "with_error_flags": s.vehicle_states.with_error_flags,
+        },
+        "container_error": s.input.container_error,
     })
 }
 

@@ -93,6 +93,25 @@ pub const RANGE: ExtraDimension = ExtraDimension {
     description: "measured range, m",
 };
 
+/// `echo` (u8): echo index of an Ibeo LUX point, 0-based (0 = first echo).
+pub const ECHO: ExtraDimension = ExtraDimension {
+    name: "echo",
+    kind: ExtraType::U8,
+    description: "echo of the shot, 0=first",
+};
+/// `echo_width` (u16): Ibeo LUX echo pulse width, cm.
+pub const ECHO_WIDTH: ExtraDimension = ExtraDimension {
+    name: "echo_width",
+    kind: ExtraType::U16,
+    description: "echo pulse width, cm",
+};
+/// `layer` (u8): Ibeo LUX scan layer, 0-based.
+pub const LAYER: ExtraDimension = ExtraDimension {
+    name: "layer",
+    kind: ExtraType::U8,
+    description: "scan layer, 0-based",
+};
+
 /// Which time the GPS-time field holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LasTime {

@@ -7,6 +7,8 @@ pub mod clock_sync;
 pub mod convert;
 pub mod error;
 pub mod geodesy;
+pub mod ibeo_cloud;
+pub mod ibeo_input;
 pub mod las_output;
 pub mod navigation;
 pub mod pipeline;

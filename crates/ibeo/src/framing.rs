@@ -2,10 +2,10 @@
 //! check the header, take `24 + size` bytes, and resynchronise one byte at a
 //! time after anything that is not a message, counting what was skipped.
 //!
-//! The protocol has no checksum, so a header is trusted when its size leads
-//! to the next magic word, or to the end of the bytes at hand, or when no
-//! magic word occurs inside the bytes it claims (a size that swallows the
-//! next header is rejected). The previous-size chain of `.idc` files is
+//! The protocol has no checksum, so a header is trusted when no magic word
+//! occurs inside the payload it claims, or else when its size leads to the
+//! next magic word or to the end of the input (a size that swallows the
+//! next header is rejected, and the scan resumes one byte after it). The previous-size chain of `.idc` files is
 //! checked and its breaks counted.
 //!
 //! [`MessageReader`] works on a whole input in memory (an `.idc` file, a
@@ -69,8 +69,10 @@ enum Candidate {
     Incomplete,
 }
 
-/// Judges the header at `k` (where a magic word is).
-fn candidate(buf: &[u8], k: usize) -> Candidate {
+/// Judges the header at `k` (where a magic word is). The verdict depends
+/// only on the bytes from `k` to 4 bytes past the message's end, so a
+/// stream cut into chunks is judged as the whole input is.
+fn candidate(buf: &[u8], k: usize, at_eof: bool) -> Candidate {
     let Some(size) = buf
         .get(k + 8..k + 12)
         .and_then(|s| <[u8; 4]>::try_from(s).ok())
@@ -89,16 +91,17 @@ fn candidate(buf: &[u8], k: usize) -> Candidate {
     if end > buf.len() {
         return Candidate::Incomplete;
     }
+    // A payload without a magic word inside is taken as it stands; one with
+    // a magic word inside may have swallowed the next header, so its size
+    // must lead to a magic word (or to the end of the input).
+    if find_magic(&buf[..end], k + MESSAGE_HEADER_SIZE).is_none() {
+        return Candidate::Accept(len);
+    }
     match buf.get(end..end + 4) {
         Some(next) if next == MAGIC_BYTES => Candidate::Accept(len),
-        None => Candidate::Accept(len),
-        Some(_) => {
-            if find_magic(&buf[..end], k + MESSAGE_HEADER_SIZE).is_some() {
-                Candidate::Reject
-            } else {
-                Candidate::Accept(len)
-            }
-        }
+        Some(_) => Candidate::Reject,
+        None if at_eof => Candidate::Accept(len),
+        None => Candidate::Incomplete,
     }
 }
 
@@ -133,7 +136,7 @@ impl Scanner {
                 return Step::NeedMore;
             };
             self.pos = k;
-            match candidate(buf, k) {
+            match candidate(buf, k, at_eof) {
                 Candidate::Accept(len) => {
                     self.counts.skipped_bytes += (k - self.skip_start) as u64;
                     self.counts.messages += 1;

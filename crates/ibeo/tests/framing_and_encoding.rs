@@ -295,3 +295,35 @@ fn fuzz_stream_framer_takes_messages_behind_an_unfinished_header() {
     }
     assert_eq!(got, whole);
 }
+
+/// Fuzz find (ibeo_framer): a payload with a magic word inside was accepted
+/// by the stream framer when its chunk ended with the message, but rejected
+/// by the whole-input reader (the bytes after it were not a header).
+#[test]
+fn fuzz_stream_and_whole_agree_on_a_payload_with_a_magic_word_inside() {
+    let (bytes, starts) = file();
+    // Message 0 (the scan) claims 40 bytes more: it swallows the error
+    // message's header; then the input goes on with noise.
+    let mut input = bytes[..starts[2]].to_vec();
+    let size = (starts[1] - 24 + 40) as u32;
+    input[8..12].copy_from_slice(&size.to_be_bytes());
+    input.extend_from_slice(&[0x33; 64]);
+    let whole: Vec<u64> = MessageReader::new(&input).map(|m| m.offset()).collect();
+    assert_eq!(whole, [starts[1] as u64]);
+    for chunk in [starts[1] + 40, 1, 5, 64] {
+        let mut framer = StreamFramer::new();
+        let mut got = Vec::new();
+        let (head, tail) = input.split_at(chunk.min(input.len()));
+        for c in [head, tail] {
+            framer.push(c);
+            while let Some(m) = framer.next_message() {
+                got.push(m.offset());
+            }
+        }
+        framer.finish();
+        while let Some(m) = framer.next_message() {
+            got.push(m.offset());
+        }
+        assert_eq!(got, whole, "split at {chunk}");
+    }
+}
