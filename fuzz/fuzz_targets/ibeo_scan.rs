@@ -13,8 +13,18 @@ libfuzzer_sys::fuzz_target!(|data: &[u8]| {
     };
     let mut batch = LuxPointBatch::default();
     let counts = scan_points(&scan, &PointConfig::default(), &mut batch);
-    assert_eq!(counts.points + counts.zero_distance + counts.out_of_range, scan.len() as u64);
-    assert!(batch.x.iter().chain(&batch.y).chain(&batch.z).all(|v| v.is_finite()));
+    assert_eq!(
+        counts.points + counts.zero_distance + counts.out_of_range,
+        scan.len() as u64
+    );
+    assert!(
+        batch
+            .x
+            .iter()
+            .chain(&batch.y)
+            .chain(&batch.z)
+            .all(|v| v.is_finite())
+    );
     assert!(batch.time_s.iter().all(|t| t.is_finite()));
     let mut out = Vec::new();
     encode_scan_payload(&mut out, &scan.fields(), &scan.points().collect::<Vec<_>>()).unwrap();
