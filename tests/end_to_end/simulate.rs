@@ -45,7 +45,7 @@ fn simulate_short_straight_writes_every_file_and_a_json_summary() {
         size("lidar.pcap"),
         24 + 376 * (16 + 42 + 1206) + positions * (16 + 42 + 512)
     );
-    assert_eq!(size("truth_points.bin"), returns * 38);
+    assert_eq!(size("truth_points.bin"), returns * 39);
     assert_eq!(size("truth.sbet"), 101 * 136);
     // MIP: Euler (14) + GPS timestamp (14) fields, 4 + 2 framing bytes.
     assert_eq!(size("imu.mip"), 50 * (4 + 14 + 14 + 2));

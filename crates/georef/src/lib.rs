@@ -7,6 +7,7 @@ pub mod clock_sync;
 pub mod convert;
 pub mod error;
 pub mod geodesy;
+pub mod heading_calibration;
 pub mod las_output;
 pub mod navigation;
 pub mod pipeline;

@@ -93,7 +93,9 @@ pub struct ExtraBytesField {
 }
 
 impl ExtraBytesField {
-    fn decode(&self, bytes: &[u8]) -> Option<f64> {
+    /// The value of this field in one record's extra bytes (scale and offset
+    /// applied), `None` when the bytes are too short or the type unknown.
+    pub fn decode(&self, bytes: &[u8]) -> Option<f64> {
         let b = bytes.get(self.offset..self.offset.checked_add(self.size)?)?;
         let raw = match self.data_type {
             1 => f64::from(b[0]),
@@ -306,6 +308,26 @@ impl CloudReader {
             name: name.into(),
             available: available.join(", "),
         })
+    }
+
+    /// The header as the `las` crate read it (scale, offset, GPS time type,
+    /// VLRs), for tools that rewrite the cloud.
+    pub fn header(&self) -> &las::Header {
+        self.reader.header()
+    }
+
+    /// Bytes of the standard part of a record (before its extra bytes).
+    pub fn base_record_len(&self) -> usize {
+        self.base_len
+    }
+
+    /// Reads up to `max_points` more whole records and returns them (the
+    /// `las` crate's column view: coordinates in metres, every standard
+    /// field, raw bytes with the extra bytes after
+    /// [`CloudReader::base_record_len`]); empty at the end.
+    pub fn read_slab(&mut self, max_points: usize) -> Result<&PointData> {
+        self.fill(max_points)?;
+        Ok(&self.data)
     }
 
     fn fill(&mut self, max_points: usize) -> Result<usize> {

@@ -175,6 +175,11 @@ pub struct PlaneConfig {
     /// `reflectivity`: 0–255 (default 100).
     #[serde(default = "default_reflectivity")]
     pub reflectivity: u8,
+    /// `mirror_fraction`: fraction of the beams it reflects specularly, 0–1
+    /// (default 0, matte): a polished panel or wall edge. Reflected beams
+    /// make ghost points behind the plane (flagged in `truth_points.bin`).
+    #[serde(default)]
+    pub mirror_fraction: f64,
 }
 
 /// `[motion]`: the path, speed and vibration.
@@ -654,6 +659,7 @@ impl Scene {
                     height_m: g.height_m,
                 },
                 reflectivity: g.reflectivity,
+                mirror_fraction: 0.0,
             });
         }
         if let Some(h) = &self.height_field {
@@ -667,6 +673,7 @@ impl Scene {
             surfaces.push(Surface {
                 shape: Shape::HeightField(field),
                 reflectivity: h.reflectivity,
+                mirror_fraction: 0.0,
             });
         }
         for (i, b) in self.boxes.iter().enumerate() {
@@ -683,6 +690,7 @@ impl Scene {
                     ),
                 },
                 reflectivity: b.reflectivity,
+                mirror_fraction: 0.0,
             });
         }
         for (i, c) in self.cylinders.iter().enumerate() {
@@ -699,12 +707,19 @@ impl Scene {
                     height: c.height_m,
                 },
                 reflectivity: c.reflectivity,
+                mirror_fraction: 0.0,
             });
         }
         for (i, p) in self.planes.iter().enumerate() {
             let normal = v3(p.normal)
                 .try_normalize(1e-12)
                 .ok_or_else(|| bad(&format!("planes[{i}].normal"), "must not be zero"))?;
+            if !(p.mirror_fraction.is_finite() && (0.0..=1.0).contains(&p.mirror_fraction)) {
+                return Err(bad(
+                    &format!("planes[{i}].mirror_fraction"),
+                    "must be in [0, 1]",
+                ));
+            }
             if p.half_extents_m
                 .iter()
                 .any(|e| !(e.is_finite() && *e > 0.0))
@@ -721,6 +736,7 @@ impl Scene {
                     half_extents: p.half_extents_m,
                 },
                 reflectivity: p.reflectivity,
+                mirror_fraction: p.mirror_fraction,
             });
         }
         Ok(World { surfaces })

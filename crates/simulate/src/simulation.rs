@@ -34,11 +34,13 @@ pub const SENSOR_ADDR: Ipv4Addr = Ipv4Addr::new(192, 168, 1, 201);
 /// Rate of the true trajectory in `truth.sbet`, Hz.
 pub const SBET_RATE_HZ: f64 = 200.0;
 /// Bytes per record of `truth_points.bin`.
-pub const TRUTH_POINT_RECORD_LEN: usize = 38;
+pub const TRUTH_POINT_RECORD_LEN: usize = 39;
 /// Layout of `truth_points.bin`, as written to `truth.toml`.
-pub const TRUTH_POINT_LAYOUT: &str = "little-endian records of 38 bytes: f64 time (GPS seconds), \
-     f64 x, f64 y, f64 z (ENU metres at origin.llh), u16 laser (calibration order), \
-     u32 surface id (index in [[surfaces]])";
+pub const TRUTH_POINT_LAYOUT: &str = "little-endian records of 39 bytes: f64 time (GPS seconds), \
+     f64 x, f64 y, f64 z (ENU metres at origin.llh, where the sensor puts the return), \
+     u16 laser (calibration order), u32 surface id (index in [[surfaces]]; for a ghost the \
+     surface the reflected beam hit), u8 flags (bit 0: ghost, the beam was reflected by a \
+     mirror surface and the point lies behind it)";
 
 // Stream ids of the random generators.
 const STREAM_LIDAR: u64 = 1;
@@ -48,6 +50,7 @@ const STREAM_LIDAR_LINK: u64 = 4;
 const STREAM_IMU_LINK: u64 = 5;
 const STREAM_GNSS_LINK: u64 = 6;
 const STREAM_LIDAR_POSITION_LINK: u64 = 7;
+const STREAM_LIDAR_MIRROR: u64 = 8;
 
 /// The true world point of one firing that returned.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -58,12 +61,17 @@ pub struct TruthPoint {
     pub position: Vector3<f64>,
     /// Laser id (calibration order, 0–15).
     pub laser: u16,
-    /// Surface hit (index in [`World::surfaces`]).
+    /// Surface hit (index in [`World::surfaces`]); for a ghost, the surface
+    /// the reflected beam hit.
     pub surface: u32,
+    /// A ghost: the beam was reflected specularly by a mirror surface, and
+    /// `position` (where the sensor puts the return, along the original
+    /// beam at the whole path length) lies behind that surface.
+    pub ghost: bool,
 }
 
 impl TruthPoint {
-    /// The 38-byte record of `truth_points.bin` ([`TRUTH_POINT_LAYOUT`]).
+    /// The 39-byte record of `truth_points.bin` ([`TRUTH_POINT_LAYOUT`]).
     pub fn to_bytes(&self) -> [u8; TRUTH_POINT_RECORD_LEN] {
         let mut b = [0u8; TRUTH_POINT_RECORD_LEN];
         b[0..8].copy_from_slice(&self.time_gps_s.to_le_bytes());
@@ -72,6 +80,7 @@ impl TruthPoint {
         b[24..32].copy_from_slice(&self.position.z.to_le_bytes());
         b[32..34].copy_from_slice(&self.laser.to_le_bytes());
         b[34..38].copy_from_slice(&self.surface.to_le_bytes());
+        b[38] = u8::from(self.ghost);
         b
     }
 
@@ -87,6 +96,7 @@ impl TruthPoint {
             position: Vector3::new(f(8), f(16), f(24)),
             laser: u16::from_le_bytes([b[32], b[33]]),
             surface: u32::from_le_bytes([b[34], b[35], b[36], b[37]]),
+            ghost: b[38] & 1 != 0,
         }
     }
 
@@ -453,6 +463,7 @@ impl Simulation {
         };
         let lidar_q = UnitQuaternion::from_rotation_matrix(&self.lidar_rotation);
         let mut rng = SplitMix64::for_stream(self.scene.seed, STREAM_LIDAR);
+        let mut mirror_rng = SplitMix64::for_stream(self.scene.seed, STREAM_LIDAR_MIRROR);
         let mut truth = Vec::with_capacity(packets * 384);
         let mut firings = 0u64;
         let angle_sigma = cfg.angle_noise_deg.to_radians();
@@ -470,11 +481,37 @@ impl Simulation {
                 direction = (direction + u * a + w * b).normalize();
             }
             let ray = Ray { origin, direction };
-            let Some(hit) = self.world.cast(&ray, cfg.max_range_m) else {
+            let Some(mut hit) = self.world.cast(&ray, cfg.max_range_m) else {
                 return [None, None];
             };
             if hit.distance_m < cfg.min_range_m {
                 return [None, None];
+            }
+            // A polished surface sends some beams on specularly: the return
+            // comes from the next surface, at the whole path length.
+            let mut ghost = false;
+            let surface = &self.world.surfaces[hit.surface as usize];
+            if surface.mirror_fraction > 0.0 && mirror_rng.uniform() < surface.mirror_fraction {
+                let at = ray.at(hit.distance_m);
+                if let Some(n) = surface.shape.normal_at(&at) {
+                    let reflected = Ray {
+                        origin: at,
+                        direction: direction - n * (2.0 * direction.dot(&n)),
+                    };
+                    match self.world.cast_except(
+                        &reflected,
+                        cfg.max_range_m - hit.distance_m,
+                        hit.surface,
+                    ) {
+                        Some(h) => {
+                            hit.distance_m += h.distance_m;
+                            hit.surface = h.surface;
+                            hit.reflectivity = h.reflectivity;
+                            ghost = true;
+                        }
+                        None => return [None, None],
+                    }
+                }
             }
             let range = hit.distance_m + rng.gaussian(cfg.range_noise_m);
             truth.push(TruthPoint {
@@ -482,6 +519,7 @@ impl Simulation {
                 position: ray.at(hit.distance_m),
                 laser: g.laser as u16,
                 surface: hit.surface,
+                ghost,
             });
             [
                 Some(Echo {

@@ -261,6 +261,11 @@ pub struct Surface {
     pub shape: Shape,
     /// Reflectivity, 0–255, as the LiDAR reports it.
     pub reflectivity: u8,
+    /// Fraction of the beams hitting it that are reflected specularly (a
+    /// polished surface: 0 matte, 1 mirror). A reflected beam goes on to
+    /// the next surface and the sensor reports the whole path length along
+    /// the original beam: a ghost point behind this surface.
+    pub mirror_fraction: f64,
 }
 
 /// All surfaces of a scene; a surface's id is its index here.
@@ -281,6 +286,28 @@ impl World {
     pub fn cast(&self, ray: &Ray, max_distance_m: f64) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         for (i, s) in self.surfaces.iter().enumerate() {
+            if let Some(t) = s.shape.intersect(ray)
+                && t <= max_distance_m
+                && best.is_none_or(|b| t < b.distance_m)
+            {
+                best = Some(Hit {
+                    distance_m: t,
+                    surface: i as u32,
+                    reflectivity: s.reflectivity,
+                });
+            }
+        }
+        best
+    }
+
+    /// The nearest hit of a ray within `max_distance_m` on any surface but
+    /// `skip` (the mirror a reflected beam leaves).
+    pub fn cast_except(&self, ray: &Ray, max_distance_m: f64, skip: u32) -> Option<Hit> {
+        let mut best: Option<Hit> = None;
+        for (i, s) in self.surfaces.iter().enumerate() {
+            if i as u32 == skip {
+                continue;
+            }
             if let Some(t) = s.shape.intersect(ray)
                 && t <= max_distance_m
                 && best.is_none_or(|b| t < b.distance_m)
@@ -334,6 +361,41 @@ impl Shape {
                 v,
                 half_extents,
             } => ray_rectangle(ray, center, normal, u, v, *half_extents),
+        }
+    }
+
+    /// Unit normal of the shape's surface at a point on it (`None` for a
+    /// height field); its sign is not meaningful (reflection ignores it).
+    pub fn normal_at(&self, p: &Vector3<f64>) -> Option<Vector3<f64>> {
+        match self {
+            Shape::Ground { .. } => Some(Vector3::z()),
+            Shape::HeightField(_) => None,
+            Shape::Rectangle { normal, .. } => Some(*normal),
+            Shape::Box {
+                center,
+                half_size,
+                rotation,
+            } => {
+                let q = rotation.inverse() * (p - center);
+                let r = q.component_div(half_size).abs();
+                let axis = r.imax();
+                let mut n = Vector3::zeros();
+                n[axis] = 1.0;
+                Some(rotation * n)
+            }
+            Shape::Cylinder {
+                base,
+                radius,
+                height,
+            } => {
+                let q = p - base;
+                let radial = (q.x * q.x + q.y * q.y).sqrt();
+                if (radial - radius).abs() < q.z.abs().min((q.z - height).abs()) {
+                    Vector3::new(q.x, q.y, 0.0).try_normalize(1e-12)
+                } else {
+                    Some(Vector3::z())
+                }
+            }
         }
     }
 

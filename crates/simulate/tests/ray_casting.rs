@@ -234,6 +234,7 @@ fn world_returns_the_nearest_surface_and_distances() {
             Surface {
                 shape: Shape::Ground { height_m: 0.0 },
                 reflectivity: 10,
+                mirror_fraction: 0.0,
             },
             Surface {
                 shape: Shape::Box {
@@ -242,6 +243,7 @@ fn world_returns_the_nearest_surface_and_distances() {
                     rotation: Rotation3::identity(),
                 },
                 reflectivity: 20,
+                mirror_fraction: 0.0,
             },
             Surface {
                 shape: Shape::Cylinder {
@@ -250,6 +252,7 @@ fn world_returns_the_nearest_surface_and_distances() {
                     height: 1.0,
                 },
                 reflectivity: 30,
+                mirror_fraction: 0.0,
             },
         ],
     };

@@ -1,0 +1,627 @@
+//! Filtering a LAS/LAZ file tile by tile, so that memory stays bounded
+//! whatever the cloud's size, with the answer of the untiled filter.
+//!
+//! 1. **Read**: the selection filters and the ghost stream (in time order,
+//!    one window per ring) run on each slab; points left for the spatial
+//!    filters are spilled (index and position, 32 bytes) to the file of
+//!    their tile (a square of the x/y grid) in a temporary folder beside
+//!    the output.
+//! 2. **Neighbours**: each tile with the points of its 8 neighbours within
+//!    the margin is one window; k-NN mean distances and radius counts of
+//!    the tile's own points are answered on its k-d tree, in parallel. A
+//!    radius query is exact when the margin is ≥ the radius (enforced); a
+//!    k-NN answer is exact when the k-th neighbour is nearer than the
+//!    window's edge, and the points for which that is not proven are
+//!    counted ([`FilterSummary::statistical_unproven`]).
+//! 3. **Threshold**: mean + n·σ of the mean distances of all points, summed
+//!    in file order (the same sum as in memory).
+//! 4. **Voxels**: tiles are aligned on the voxel grid, so each voxel lies in
+//!    one tile.
+//! 5. **Write**: the input is read again and the kept points (and with
+//!    `--classify` the noise, re-classed) written in their original order.
+//!
+//! Memory: one window and its tree, plus 1 byte per point (verdict), 4
+//! more with the statistical filter (mean distance), and one entry per
+//! voxel in centroid mode.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+
+use georef::las_output::{
+    AZIMUTH, CloudOptions, CloudPoints, CloudWriter, ExtraDimension, LasTime, RANGE, RING,
+};
+use inspect::cloud::ExtraBytesField;
+use inspect::{CloudReader, Dimension};
+
+use crate::config::{FilterConfig, NoiseAction};
+use crate::error::{Error, Result};
+use crate::ghost::GhostStream;
+use crate::memory::{Attributes, FilterOutcome, check_dimensions, finish_summary, select};
+use crate::neighbours::{WindowEdges, neighbour_answers, statistical_threshold};
+use crate::verdict::{FilterSummary, Verdict};
+use crate::voxel::decimate;
+
+/// Points per slab read from the input.
+pub const SLAB_POINTS: usize = 262_144;
+
+/// How the cloud is cut into tiles.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TileOptions {
+    /// Edge of a tile, metres; `None` chooses about a million points per
+    /// tile from the header (at most 16 × 16 tiles).
+    pub tile_m: Option<f64>,
+    /// Neighbours are looked for this far beyond a tile, metres (raised to
+    /// the radius filter's radius).
+    pub margin_m: f64,
+}
+
+impl Default for TileOptions {
+    fn default() -> Self {
+        TileOptions {
+            tile_m: None,
+            margin_m: 2.0,
+        }
+    }
+}
+
+/// The stage a progress report is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// Reading, selection filters, ghosts, spilling: points read.
+    Read,
+    /// Neighbour queries: tiles done.
+    Neighbours,
+    /// Writing the output: points read again.
+    Write,
+}
+
+/// The x/y grid of tiles.
+#[derive(Debug, Clone, Copy)]
+struct Grid {
+    origin: [f64; 2],
+    tile_m: f64,
+    n: [usize; 2],
+    margin_m: f64,
+}
+
+impl Grid {
+    fn new(
+        min: [f64; 3],
+        max: [f64; 3],
+        points: u64,
+        config: &FilterConfig,
+        tiles: &TileOptions,
+    ) -> Grid {
+        let finite = min.iter().chain(&max).all(|c| c.is_finite());
+        let (min, max) = if finite {
+            (min, max)
+        } else {
+            ([0.0; 3], [0.0; 3])
+        };
+        let extent = [(max[0] - min[0]).max(0.0), (max[1] - min[1]).max(0.0)];
+        let mut margin = tiles.margin_m.max(0.0);
+        if let Some(r) = config.radius {
+            margin = margin.max(r.radius_m);
+        }
+        let mut tile = match tiles.tile_m {
+            Some(t) => t,
+            None => {
+                let area = (extent[0] * extent[1]).max(1.0);
+                (area * 1.0e6 / points.max(1) as f64).sqrt()
+            }
+        };
+        tile = tile.max(extent[0] / 16.0).max(extent[1] / 16.0);
+        tile = tile.max(margin).max(0.01);
+        let mut origin = [min[0], min[1]];
+        if let Some(v) = config.voxel {
+            tile = (tile / v.size_m).ceil() * v.size_m;
+            origin = origin.map(|o| (o / v.size_m).floor() * v.size_m);
+        }
+        let n = [0, 1].map(|a| (((max[a] - origin[a]) / tile).floor() as usize + 1).clamp(1, 4096));
+        Grid {
+            origin,
+            tile_m: tile,
+            n,
+            margin_m: margin,
+        }
+    }
+
+    fn cell(&self, p: &[f64; 3]) -> [usize; 2] {
+        [0, 1].map(|a| {
+            let c = ((p[a] - self.origin[a]) / self.tile_m).floor();
+            if c.is_nan() || c < 0.0 {
+                0
+            } else {
+                (c as usize).min(self.n[a] - 1)
+            }
+        })
+    }
+
+    fn id(&self, c: [usize; 2]) -> usize {
+        c[1] * self.n[0] + c[0]
+    }
+
+    /// The window of a tile: its box widened by the margin, unbounded on
+    /// the sides where the grid ends.
+    fn edges(&self, c: [usize; 2]) -> WindowEdges {
+        let mut e = WindowEdges::UNBOUNDED;
+        for a in 0..2 {
+            let lo = self.origin[a] + c[a] as f64 * self.tile_m;
+            if c[a] > 0 {
+                e.min[a] = lo - self.margin_m;
+            }
+            if c[a] + 1 < self.n[a] {
+                e.max[a] = lo + self.tile_m + self.margin_m;
+            }
+        }
+        e
+    }
+}
+
+/// Spill files of the tiles.
+struct Spill {
+    dir: tempfile::TempDir,
+    writers: HashMap<usize, BufWriter<File>>,
+}
+
+impl Spill {
+    fn path(&self, tile: usize) -> PathBuf {
+        self.dir.path().join(format!("tile-{tile}.bin"))
+    }
+
+    fn push(&mut self, tile: usize, index: u64, p: &[f64; 3]) -> Result<()> {
+        let path = self.path(tile);
+        let w = match self.writers.entry(tile) {
+            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+            std::collections::hash_map::Entry::Vacant(e) => {
+                let f = File::create(&path).map_err(|source| Error::Io {
+                    path: path.clone(),
+                    source,
+                })?;
+                e.insert(BufWriter::with_capacity(1 << 16, f))
+            }
+        };
+        let mut rec = [0u8; 32];
+        rec[0..8].copy_from_slice(&index.to_le_bytes());
+        for a in 0..3 {
+            rec[8 + 8 * a..16 + 8 * a].copy_from_slice(&p[a].to_le_bytes());
+        }
+        w.write_all(&rec)
+            .map_err(|source| Error::Io { path, source })
+    }
+
+    fn close(&mut self) -> Result<()> {
+        for (tile, mut w) in self.writers.drain() {
+            w.flush().map_err(|source| Error::Io {
+                path: self.dir.path().join(format!("tile-{tile}.bin")),
+                source,
+            })?;
+        }
+        Ok(())
+    }
+
+    /// Calls `f` with every (index, position) of a tile, in file order.
+    fn read(&self, tile: usize, mut f: impl FnMut(u64, [f64; 3])) -> Result<()> {
+        let path = self.path(tile);
+        let file = match File::open(&path) {
+            Ok(f) => f,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+            Err(source) => return Err(Error::Io { path, source }),
+        };
+        let mut r = BufReader::with_capacity(1 << 16, file);
+        let mut rec = [0u8; 32];
+        loop {
+            match r.read_exact(&mut rec) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Ok(()),
+                Err(source) => return Err(Error::Io { path, source }),
+            }
+            let g = |i: usize| {
+                let mut b = [0u8; 8];
+                b.copy_from_slice(&rec[i..i + 8]);
+                b
+            };
+            f(
+                u64::from_le_bytes(g(0)),
+                [0, 1, 2].map(|a| f64::from_le_bytes(g(8 + 8 * a))),
+            );
+        }
+    }
+}
+
+/// What a cloud file holds that the filters read.
+struct Layout {
+    ring: Option<ExtraBytesField>,
+    range: Option<ExtraBytesField>,
+    has_time: bool,
+    time_offset_s: f64,
+    base_len: usize,
+}
+
+fn layout(reader: &CloudReader) -> Layout {
+    let field = |name: &str| match reader.dimension(name) {
+        Ok(Dimension::Extra(f)) => Some(f),
+        _ => None,
+    };
+    let header = reader.header();
+    Layout {
+        ring: field("ring"),
+        range: field("range"),
+        has_time: header.point_format().has_gps_time,
+        time_offset_s: if header.gps_time_type().is_standard() {
+            1.0e9
+        } else {
+            0.0
+        },
+        base_len: reader.base_record_len(),
+    }
+}
+
+/// Decides every point of a cloud file (stages 1–4), tile by tile.
+pub fn classify_file(
+    input: &Path,
+    config: &FilterConfig,
+    tiles: &TileOptions,
+    progress: &dyn Fn(Stage, u64),
+) -> Result<FilterOutcome> {
+    config.validate()?;
+    if !(tiles.margin_m.is_finite() && tiles.margin_m >= 0.0)
+        || tiles.tile_m.is_some_and(|t| !(t.is_finite() && t > 0.0))
+    {
+        return Err(Error::InvalidOption {
+            name: "tile",
+            message: "tile size and margin must be finite, the size > 0".into(),
+        });
+    }
+    let mut reader = CloudReader::open(input)?;
+    let info = reader.info().clone();
+    let lay = layout(&reader);
+    check_dimensions(
+        config,
+        input.to_path_buf(),
+        lay.has_time,
+        lay.ring.is_some(),
+        lay.range.is_some(),
+    )?;
+    let grid = Grid::new(info.min, info.max, info.points, config, tiles);
+    let spatial = config.needs_neighbours() || config.voxel.is_some();
+    let spill_parent = input
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let mut spill = Spill {
+        dir: tempfile::Builder::new()
+            .prefix(".lidar-georef-filter-")
+            .tempdir_in(spill_parent)
+            .or_else(|_| tempfile::tempdir())
+            .map_err(|source| Error::Io {
+                path: spill_parent.to_path_buf(),
+                source,
+            })?,
+        writers: HashMap::new(),
+    };
+    let mut verdicts: Vec<Verdict> = Vec::with_capacity(usize::try_from(info.points).unwrap_or(0));
+    let mut ghost_stream = config.ghosts.map(GhostStream::new);
+    let mut ghosts: Vec<u64> = Vec::new();
+    let mut index = 0u64;
+    loop {
+        let d = reader.read_slab(SLAB_POINTS)?;
+        if d.is_empty() {
+            break;
+        }
+        let len = d.record_len();
+        let times: Vec<f64> = match d.gps_time() {
+            Some(t) => t.map(|t| t + lay.time_offset_s).collect(),
+            None => Vec::new(),
+        };
+        let extra_of = |rec: &[u8], f: &Option<ExtraBytesField>| {
+            f.as_ref()
+                .and_then(|f| rec.get(lay.base_len..).and_then(|e| f.decode(e)))
+        };
+        for (k, ((((x, y), z), (intensity, class)), rec)) in d
+            .x()
+            .zip(d.y())
+            .zip(d.z())
+            .zip(d.intensity().zip(d.classification()))
+            .zip(d.raw_bytes().chunks_exact(len.max(1)))
+            .enumerate()
+        {
+            let p = [x, y, z];
+            if p.iter().any(|c| !c.is_finite()) {
+                return Err(Error::NonFinite {
+                    path: input.to_path_buf(),
+                    index,
+                });
+            }
+            let ring = extra_of(rec, &lay.ring);
+            let range = extra_of(rec, &lay.range).map(|r| r as f32);
+            let time_s = times.get(k).copied();
+            let v = select(
+                config,
+                &Attributes {
+                    range_m: range,
+                    intensity: Some(intensity),
+                    time_s,
+                    class: Some(class),
+                },
+            );
+            verdicts.push(v);
+            if v == Verdict::Keep {
+                if let (Some(s), Some(ring), Some(t), Some(r)) =
+                    (&mut ghost_stream, ring, time_s, range)
+                {
+                    s.push(index, ring as u16, t, r, &mut |g| ghosts.push(g));
+                }
+                if spatial {
+                    spill.push(grid.id(grid.cell(&p)), index, &p)?;
+                }
+            }
+            index += 1;
+        }
+        for g in ghosts.drain(..) {
+            verdicts[g as usize] = Verdict::Ghost;
+        }
+        progress(Stage::Read, index);
+    }
+    let mut summary = FilterSummary {
+        points_in: index,
+        tiles: (grid.n[0] * grid.n[1]) as u64,
+        ..FilterSummary::default()
+    };
+    if let Some(s) = &mut ghost_stream {
+        s.finish(&mut |g| ghosts.push(g));
+        summary.ghost_unordered = s.unordered();
+        for g in ghosts.drain(..) {
+            verdicts[g as usize] = Verdict::Ghost;
+        }
+    }
+    spill.close()?;
+
+    if config.needs_neighbours() {
+        let mut mean_distance: Vec<f32> = if config.statistical.is_some() {
+            vec![f32::NAN; verdicts.len()]
+        } else {
+            Vec::new()
+        };
+        let in_set = |v: Verdict| matches!(v, Verdict::Keep | Verdict::Radius);
+        let mut done = 0u64;
+        for cy in 0..grid.n[1] {
+            for cx in 0..grid.n[0] {
+                let c = [cx, cy];
+                let edges = grid.edges(c);
+                let mut window: Vec<[f64; 3]> = Vec::new();
+                let mut core_index: Vec<u64> = Vec::new();
+                spill.read(grid.id(c), |i, p| {
+                    if in_set(verdicts[i as usize]) {
+                        window.push(p);
+                        core_index.push(i);
+                    }
+                })?;
+                if !core_index.is_empty() {
+                    for ny in cy.saturating_sub(1)..=(cy + 1).min(grid.n[1] - 1) {
+                        for nx in cx.saturating_sub(1)..=(cx + 1).min(grid.n[0] - 1) {
+                            if [nx, ny] == c {
+                                continue;
+                            }
+                            spill.read(grid.id([nx, ny]), |i, p| {
+                                if in_set(verdicts[i as usize])
+                                    && p[0] >= edges.min[0]
+                                    && p[0] <= edges.max[0]
+                                    && p[1] >= edges.min[1]
+                                    && p[1] <= edges.max[1]
+                                {
+                                    window.push(p);
+                                }
+                            })?;
+                        }
+                    }
+                    let answers = neighbour_answers(
+                        &window,
+                        core_index.len(),
+                        edges,
+                        config.statistical,
+                        config.radius,
+                    )?;
+                    summary.statistical_unproven += answers.unproven;
+                    for (at, &i) in core_index.iter().enumerate() {
+                        if config.statistical.is_some() {
+                            mean_distance[i as usize] = answers.mean_distance_m[at];
+                        }
+                        if answers.radius_outlier[at] {
+                            verdicts[i as usize] = Verdict::Radius;
+                        }
+                    }
+                }
+                done += 1;
+                progress(Stage::Neighbours, done);
+            }
+        }
+        if let Some(s) = config.statistical
+            && let Some((mean, sigma, threshold)) = statistical_threshold(&mean_distance, s.n_sigma)
+        {
+            summary.statistical_mean_m = Some(mean);
+            summary.statistical_sigma_m = Some(sigma);
+            summary.statistical_threshold_m = Some(threshold);
+            for (v, &m) in verdicts.iter_mut().zip(&mean_distance) {
+                if in_set(*v) && f64::from(m) > threshold {
+                    *v = Verdict::Statistical;
+                }
+            }
+        }
+    }
+    let mut centroids = HashMap::new();
+    if let Some(vc) = config.voxel {
+        for tile in 0..grid.n[0] * grid.n[1] {
+            let mut candidates: Vec<(u64, [f64; 3])> = Vec::new();
+            spill.read(tile, |i, p| {
+                if verdicts[i as usize] == Verdict::Keep {
+                    candidates.push((i, p));
+                }
+            })?;
+            for &(i, _) in &candidates {
+                verdicts[i as usize] = Verdict::Decimated;
+            }
+            for pick in decimate(&candidates, vc) {
+                verdicts[pick.index as usize] = Verdict::Keep;
+                if let Some(c) = pick.centroid {
+                    centroids.insert(pick.index, c);
+                }
+            }
+        }
+    }
+    finish_summary(&mut summary, &verdicts, config);
+    Ok(FilterOutcome {
+        verdicts,
+        centroids,
+        summary,
+    })
+}
+
+fn writer_extra(
+    path: &Path,
+    fields: &[ExtraBytesField],
+    extra_bytes: usize,
+) -> Result<Vec<ExtraDimension>> {
+    let mut out = Vec::new();
+    let mut len = 0;
+    for f in fields {
+        let known = [RING, AZIMUTH, RANGE].into_iter().find(|d| {
+            d.name == f.name && d.kind.size() == f.size && f.scale == 1.0 && f.value_offset == 0.0
+        });
+        match known {
+            Some(d) if f.offset == len => {
+                len += d.kind.size();
+                out.push(d);
+            }
+            _ => {
+                return Err(Error::UnsupportedExtra {
+                    path: path.to_path_buf(),
+                    name: f.name.clone(),
+                });
+            }
+        }
+    }
+    if len != extra_bytes {
+        return Err(Error::UnsupportedExtra {
+            path: path.to_path_buf(),
+            name: format!("{} undescribed bytes", extra_bytes.saturating_sub(len)),
+        });
+    }
+    Ok(out)
+}
+
+/// Writes the points of `input` that `outcome` keeps (and with
+/// [`NoiseAction::Classify`] the noise, with its noise class) to `output`
+/// (LAS or LAZ by extension; temporary file renamed on success), in their
+/// original order, with the input's scale, offset, time type, CRS and extra
+/// bytes. Returns the points written.
+pub fn write_filtered(
+    input: &Path,
+    output: &Path,
+    outcome: &FilterOutcome,
+    action: NoiseAction,
+    progress: &dyn Fn(Stage, u64),
+) -> Result<u64> {
+    let mut reader = CloudReader::open(input)?;
+    let lay = layout(&reader);
+    let header = reader.header().clone();
+    let t = header.transforms();
+    let extra = writer_extra(
+        input,
+        &reader.info().extra,
+        usize::from(header.point_format().extra_bytes),
+    )?;
+    let options = CloudOptions {
+        scale: [t.x.scale, t.y.scale, t.z.scale],
+        offset: [t.x.offset, t.y.offset, t.z.offset],
+        time: if header.gps_time_type().is_standard() {
+            LasTime::AdjustedStandardGps
+        } else {
+            LasTime::WeekOrRelative
+        },
+        wkt: header
+            .get_wkt_crs_bytes()
+            .map(|b| String::from_utf8_lossy(b).trim_end_matches('\0').to_owned()),
+        extra,
+        system_identifier: header.system_identifier().to_owned(),
+        file_source_id: header.file_source_id(),
+    };
+    let mut writer = CloudWriter::create(output, options)?;
+    let mut points = CloudPoints::default();
+    let mut index = 0usize;
+    loop {
+        let d = reader.read_slab(SLAB_POINTS)?;
+        if d.is_empty() {
+            break;
+        }
+        points.clear();
+        let len = d.record_len().max(1);
+        let mut times = d.gps_time().into_iter().flatten();
+        let columns = d
+            .x()
+            .zip(d.y())
+            .zip(d.z())
+            .zip(d.intensity().zip(d.classification()))
+            .zip(d.return_number().zip(d.number_of_returns()))
+            .zip(d.scan_angle_degrees().zip(d.user_data()))
+            .zip(d.point_source_id())
+            .zip(d.raw_bytes().chunks_exact(len));
+        for (((((((x, y), z), (intensity, class)), (rn, nr)), (angle, user)), source), rec) in
+            columns
+        {
+            let time = times.next().map_or(0.0, |t| t + lay.time_offset_s);
+            let v = outcome
+                .verdicts
+                .get(index)
+                .copied()
+                .unwrap_or(Verdict::Keep);
+            let i = index;
+            index += 1;
+            let class = match (v, action) {
+                (Verdict::Keep, _) => class,
+                (v, NoiseAction::Classify) if v.is_noise() => v.noise_class().unwrap_or(class),
+                _ => continue,
+            };
+            let p = outcome
+                .centroids
+                .get(&(i as u64))
+                .copied()
+                .unwrap_or([x, y, z]);
+            points.x.push(p[0]);
+            points.y.push(p[1]);
+            points.z.push(p[2]);
+            points.time_s.push(time);
+            points.intensity.push(intensity);
+            points.return_number.push(rn);
+            points.number_of_returns.push(nr);
+            points.classification.push(class);
+            points.scan_angle_deg.push(angle);
+            points.user_data.push(user);
+            points.point_source_id.push(source);
+            points
+                .extra
+                .extend_from_slice(rec.get(lay.base_len..).unwrap_or(&[]));
+        }
+        if !points.is_empty() {
+            writer.write(&points)?;
+        }
+        progress(Stage::Write, index as u64);
+    }
+    Ok(writer.finish()?.points)
+}
+
+/// Filters a cloud file into another: [`classify_file`] then [`write_filtered`].
+pub fn filter_file(
+    input: &Path,
+    output: &Path,
+    config: &FilterConfig,
+    tiles: &TileOptions,
+    progress: &dyn Fn(Stage, u64),
+) -> Result<FilterOutcome> {
+    let mut outcome = classify_file(input, config, tiles, progress)?;
+    let written = write_filtered(input, output, &outcome, config.action, progress)?;
+    outcome.summary.points_out = written;
+    Ok(outcome)
+}
