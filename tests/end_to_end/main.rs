@@ -3,6 +3,8 @@
 //! checkout; files in tests/fixtures are made by the project itself.
 
 mod accuracy;
+mod calibrate;
+mod clean;
 mod convert;
 mod decode;
 mod fixtures;

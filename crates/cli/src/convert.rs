@@ -75,6 +75,10 @@ pub struct ConvertArgs {
     /// UDP destination port of Velodyne position packets.
     #[arg(long, default_value_t = 8308)]
     pub position_port: u16,
+    /// Filters applied to the finished cloud (as `lidar-georef filter`):
+    /// convert writes beside the output, filters into it, removes its own.
+    #[command(flatten)]
+    pub filters: crate::filter::FilterArgs,
     /// No progress bar.
     #[arg(short, long)]
     pub quiet: bool,
@@ -120,6 +124,33 @@ pub(crate) fn read_navigation_file(
     nav.with_context(|| format!("{}", path.display()))
 }
 
+/// The IMU and GNSS measurements of a session, or of an IMU log and a GNSS
+/// log (the GNSS file's positions replace an INS's in the IMU file).
+pub(crate) fn load_navigation(
+    rig: &Rig,
+    session: Option<&Path>,
+    imu: Option<&Path>,
+    gnss: Option<&Path>,
+    sbet_week: Option<u32>,
+) -> Result<Navigation> {
+    if let Some(session) = session {
+        return read_navigation_file(session, Some(Format::Mcap), sbet_week);
+    }
+    let (Some(imu), Some(gnss)) = (imu, gnss) else {
+        bail!("give --session, or --imu and --gnss");
+    };
+    let mut nav = read_navigation_file(imu, rig.imu.format.and_then(imu_format), sbet_week)?;
+    if gnss != imu {
+        let other = read_navigation_file(gnss, rig.gnss.format.and_then(gnss_format), sbet_week)?;
+        // The IMU file's positions (an INS) give way to the GNSS file's.
+        if !other.positions.is_empty() {
+            nav.positions.clear();
+        }
+        nav.merge(other);
+    }
+    Ok(nav)
+}
+
 pub fn run(args: ConvertArgs) -> Result<()> {
     let started = Instant::now();
     let rig = Rig::load(&args.rig)?;
@@ -137,29 +168,18 @@ pub fn run(args: ConvertArgs) -> Result<()> {
     let (lidar_path, navigation) = match (&args.session, &args.lidar) {
         (Some(session), _) => (
             session.clone(),
-            read_navigation_file(session, Some(Format::Mcap), args.sbet_week)?,
+            load_navigation(&rig, Some(session), None, None, args.sbet_week)?,
         ),
-        (None, Some(lidar)) => {
-            let (imu, gnss) = (
-                args.imu.as_ref().expect("clap requires --imu"),
-                args.gnss.as_ref().expect("clap"),
-            );
-            let mut nav =
-                read_navigation_file(imu, rig.imu.format.and_then(imu_format), args.sbet_week)?;
-            if gnss != imu {
-                let other = read_navigation_file(
-                    gnss,
-                    rig.gnss.format.and_then(gnss_format),
-                    args.sbet_week,
-                )?;
-                // The IMU file's positions (an INS) give way to the GNSS file's.
-                if !other.positions.is_empty() {
-                    nav.positions.clear();
-                }
-                nav.merge(other);
-            }
-            (lidar.clone(), nav)
-        }
+        (None, Some(lidar)) => (
+            lidar.clone(),
+            load_navigation(
+                &rig,
+                None,
+                args.imu.as_deref(),
+                args.gnss.as_deref(),
+                args.sbet_week,
+            )?,
+        ),
         (None, None) => bail!("give --session, or --lidar with --imu and --gnss"),
     };
     if navigation.attitudes.is_empty() {
@@ -205,6 +225,15 @@ pub fn run(args: ConvertArgs) -> Result<()> {
     };
     // The scan touched every page; converting reads them again in order.
     input.release_before(u64::MAX);
+    let filter_config = args.filters.config()?;
+    // With filters, convert writes an intermediate cloud beside the output
+    // (same extension, so the same format) and filters it into the output.
+    let unfiltered = filter_config.as_ref().map(|_| {
+        let mut name = args.output.file_name().unwrap_or_default().to_os_string();
+        name.push(".unfiltered.");
+        name.push(args.output.extension().unwrap_or_default());
+        args.output.with_file_name(name)
+    });
     let bar = bytes_bar(bytes.len() as u64, args.quiet || args.json, "convert");
     let summary = convert(
         bytes,
@@ -212,7 +241,7 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         &navigation,
         &rig,
         &options,
-        &args.output,
+        unfiltered.as_deref().unwrap_or(&args.output),
         args.trajectory_out.as_deref(),
         &|done| {
             bar.set_position(done);
@@ -228,12 +257,33 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         )
     })?;
     bar.finish_and_clear();
+    let filtered = match (&filter_config, &unfiltered) {
+        (Some(config), Some(path)) => {
+            let result = crate::filter::run_filters(
+                path,
+                &args.output,
+                config,
+                &args.filters.tiles(),
+                args.quiet || args.json,
+            );
+            let _ = std::fs::remove_file(path);
+            Some((config, result?))
+        }
+        _ => None,
+    };
     let elapsed = started.elapsed().as_secs_f64();
-    let report = summary_json(&args, &lidar_path, &navigation, &summary, elapsed);
+    let mut report = summary_json(&args, &lidar_path, &navigation, &summary, elapsed);
+    if let Some((config, f)) = &filtered {
+        report["filter"] = crate::filter::summary_json(f, config);
+        report["points_out"] = serde_json::json!(f.points_out);
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print_summary(&args, &summary, &navigation, elapsed);
+        if let Some((config, f)) = &filtered {
+            crate::filter::print_summary(f, config);
+        }
     }
     Ok(())
 }

@@ -2,9 +2,11 @@
 //! IMU and RTK GNSS logs. This binary only parses arguments, reports
 //! progress and prints summaries; the work is done by the libraries.
 
+mod calibrate;
 mod compare;
 mod convert;
 mod decode;
+mod filter;
 mod info;
 mod input;
 mod progress;
@@ -34,6 +36,11 @@ enum Command {
     Convert(convert::ConvertArgs),
     /// Estimate and report each stream's clock offset, skew and latency against the host clock.
     Sync(sync::SyncArgs),
+    /// Outlier and ghost removal, voxel decimation, range/intensity/time/class filters on a cloud.
+    Filter(filter::FilterCommandArgs),
+    /// Calibrations from the logs: `calibrate heading` (IMU heading misalignment).
+    #[command(subcommand)]
+    Calibrate(calibrate::CalibrateCommand),
     /// Synthetic sensor logs with ground truth, for tests and accuracy studies.
     Simulate(simulate::SimulateArgs),
     /// Cloud-to-cloud or cloud-to-scene distances: RMS, percentiles, histogram, coverage.
@@ -60,6 +67,8 @@ fn main() -> ExitCode {
         Command::Info(args) => info::run(args),
         Command::Convert(args) => convert::run(args),
         Command::Sync(args) => sync::run(args),
+        Command::Filter(args) => filter::run(args),
+        Command::Calibrate(cmd) => calibrate::run(cmd),
         Command::Simulate(args) => simulate::run(args),
         Command::Compare(args) => compare::run(args),
         Command::Quicklook(args) => quicklook::run(args),
