@@ -75,10 +75,19 @@ pub fn neighbour_answers(
             name: "tile",
             message: format!("k-d tree: {e:?}"),
         })?;
-    let answers: Vec<(f32, bool, bool)> = window[..core]
+    // Queries in Morton order of 0.25 m cells: neighbouring queries walk the
+    // same branches of the tree (cache), whatever the order of the file.
+    let mut order: Vec<(u64, u32)> = window[..core]
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| (morton_key(p), i as u32))
+        .collect();
+    order.par_sort_unstable();
+    let sorted: Vec<(f32, bool, bool)> = order
         .par_iter()
         .with_min_len(4096)
-        .map(|p| {
+        .map(|&(_, i)| {
+            let p = &window[i as usize];
             let (mut mean, mut unproven) = (f32::NAN, false);
             if let Some(s) = statistical {
                 let want = NonZeroUsize::new(s.k + 1).unwrap_or(NonZeroUsize::MIN);
@@ -122,6 +131,10 @@ pub fn neighbour_answers(
             (mean, radius_outlier, unproven)
         })
         .collect();
+    let mut answers = vec![(f32::NAN, false, false); core];
+    for (&(_, i), a) in order.iter().zip(sorted) {
+        answers[i as usize] = a;
+    }
     let mut out = NeighbourAnswers {
         mean_distance_m: Vec::with_capacity(core),
         radius_outlier: Vec::with_capacity(core),
@@ -133,6 +146,21 @@ pub fn neighbour_answers(
         out.unproven += u64::from(u);
     }
     Ok(out)
+}
+
+/// Interleaved bits of the 0.25 m cell of a point (21 bits per axis, wrapping).
+fn morton_key(p: &[f64; 3]) -> u64 {
+    fn spread(v: u64) -> u64 {
+        let mut x = v & 0x1f_ffff;
+        x = (x | x << 32) & 0x1f_0000_0000_ffff;
+        x = (x | x << 16) & 0x1f_0000_ff00_00ff;
+        x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
+        x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
+        x = (x | x << 2) & 0x1249_2492_4924_9249;
+        x
+    }
+    let c = p.map(|v| ((v * 4.0).floor() as i64) as u64);
+    spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2
 }
 
 /// Mean and standard deviation of the finite values, summed in order (f64),
