@@ -9,6 +9,7 @@ pub mod error;
 pub mod geodesy;
 pub mod ibeo_cloud;
 pub mod ibeo_input;
+pub mod heading_calibration;
 pub mod las_output;
 pub mod navigation;
 pub mod pipeline;
