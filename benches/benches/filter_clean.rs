@@ -38,12 +38,16 @@ fn write_cloud(path: &std::path::Path, n: usize) {
     };
     for i in 0..n {
         let (u, v, j) = (next(), next(), next());
-        // 400 m of street, 20 m wide: ground, and walls at y = ±10 m.
+        // 400 m of street, 20 m wide: a crowned road surface, and walls
+        // near y = ±10 m with some relief (1 cm noise on each).
         let x = u * 400.0;
         let (y, z) = match i % 4 {
-            0 => (-10.0 + j * 0.01, v * 8.0),
-            1 => (10.0 + j * 0.01, v * 8.0),
-            _ => (v * 20.0 - 10.0, j * 0.01),
+            0 => (-10.0 + 0.1 * (x / 7.0).sin() + j * 0.01, v * 8.0),
+            1 => (10.0 + 0.1 * (x / 5.0).cos() + j * 0.01, v * 8.0),
+            _ => {
+                let y = v * 20.0 - 10.0;
+                (y, 0.15 * (1.0 - (y / 10.0).powi(2)) + 0.002 * x + j * 0.01)
+            }
         };
         let z = if i % 1000 == 7 { z + 3.0 } else { z };
         p.x.push(x);
