@@ -32,6 +32,8 @@ fn quick_accuracy_study_confirms_every_correction_and_closed_form() {
         "LiDAR lever arm",
         "Boresight",
         "Clock sync",
+        "Heading calibration",
+        "Outlier filtering",
     ] {
         assert!(
             corrections.iter().any(|c| c.starts_with(wanted)),
@@ -44,8 +46,11 @@ fn quick_accuracy_study_confirms_every_correction_and_closed_form() {
             r["with_mm"].as_f64().unwrap(),
         );
         assert!(with < without, "{r}");
-        // With every correction on, the error is the format's floor.
-        assert!(with < 2.0, "{r}");
+        let correction = r["correction"].as_str().unwrap();
+        if !correction.starts_with("Heading") && !correction.starts_with("Outlier") {
+            // Noise-free scenes: with every correction on, the format's floor.
+            assert!(with < 2.0, "{r}");
+        }
         assert!(r["points"].as_u64().unwrap() > 10_000, "{r}");
         if let (Some(e), Some(p)) = (r["effect_mm"].as_f64(), r["predicted_mm"].as_f64()) {
             assert!(
@@ -54,6 +59,31 @@ fn quick_accuracy_study_confirms_every_correction_and_closed_form() {
             );
         }
     }
+    // Heading: estimated within 0.1° of the truth, the cloud back to the
+    // unbiased drive's error.
+    let h = &s["heading"];
+    let bias = h["bias_deg"].as_f64().unwrap();
+    assert!(
+        (h["estimate_deg"].as_f64().unwrap() + bias).abs() < 0.1,
+        "{h}"
+    );
+    let calibrated = rows
+        .iter()
+        .find(|r| r["correction"].as_str().unwrap().starts_with("Heading"))
+        .unwrap()["with_mm"]
+        .as_f64()
+        .unwrap();
+    let unbiased = h["unbiased_mm"].as_f64().unwrap();
+    assert!(
+        (calibrated / unbiased - 1.0).abs() < 0.10,
+        "{h} {calibrated}"
+    );
+    // Ghosts: ≥ 95 % removed, ≤ 1 % of true points.
+    let g = &s["ghosts"];
+    let share = |a: &str, b: &str| g[a].as_f64().unwrap() / g[b].as_f64().unwrap();
+    assert!(g["ghosts"].as_u64().unwrap() > 1000, "{g}");
+    assert!(share("ghosts_removed", "ghosts") >= 0.95, "{g}");
+    assert!(share("true_points_removed", "true_points") <= 0.01, "{g}");
     let noise = &s["noise"];
     let ratio = noise["measured_mm"].as_f64().unwrap() / noise["predicted_mm"].as_f64().unwrap();
     assert!((ratio - 1.0).abs() <= 0.10, "{noise}");

@@ -30,6 +30,9 @@ use cloud::{StudyCloud, rms};
 const FIGURE_EIGHT: &str = include_str!("../../../../tests/fixtures/scenes/rover_figure8.toml");
 const HOST_CLOCKS: &str =
     include_str!("../../../../tests/fixtures/scenes/rover_figure8_host_clocks.toml");
+const HEADING_SHUTTLE: &str =
+    include_str!("../../../../tests/fixtures/scenes/heading_bias_shuttle.toml");
+const POLISHED_WALL: &str = include_str!("../../../../tests/fixtures/scenes/polished_wall.toml");
 
 /// How the study runs.
 #[derive(Debug, Clone)]
@@ -119,6 +122,43 @@ pub struct NoisePropagation {
     pub by_range: Vec<RangeBin>,
 }
 
+/// Heading calibration measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct HeadingStudy {
+    /// The IMU's simulated heading bias, degrees (the rig needs its negative).
+    pub bias_deg: f64,
+    /// `calibrate heading`'s estimate for the rig, degrees.
+    pub estimate_deg: f64,
+    /// Its standard uncertainty, degrees.
+    pub sigma_deg: f64,
+    /// Straight segments used.
+    pub segments: usize,
+    /// Both directions of travel used.
+    pub both_directions: bool,
+    /// RMS error of the same drive with an unbiased IMU, mm: the level the
+    /// calibration must bring the cloud back to.
+    pub unbiased_mm: f64,
+}
+
+/// Ghost filtering measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct GhostStudy {
+    /// Ghost returns in the cloud (the simulator's truth).
+    pub ghosts: usize,
+    /// Of them, removed by the filter.
+    pub ghosts_removed: usize,
+    /// True (non-ghost) returns in the cloud.
+    pub true_points: usize,
+    /// Of them, removed by the filter.
+    pub true_points_removed: usize,
+    /// RMS distance to the scene's surfaces before filtering, mm.
+    pub rms_to_surface_before_mm: f64,
+    /// After, mm.
+    pub rms_to_surface_after_mm: f64,
+    /// Of the true (non-ghost) returns alone, mm: the floor.
+    pub rms_to_surface_true_only_mm: f64,
+}
+
 /// One way of timing the streams, and the error it leaves.
 #[derive(Debug, Clone, Serialize)]
 pub struct ClockMode {
@@ -152,6 +192,10 @@ pub struct StudyResults {
     pub clock_modes: Vec<ClockMode>,
     /// Datasheet noise.
     pub noise: NoisePropagation,
+    /// Heading calibration: the simulated bias and its estimate.
+    pub heading: HeadingStudy,
+    /// Ghosts of a polished panel and the filter along the beam.
+    pub ghosts: GhostStudy,
     /// Rotor azimuth RMS error with block azimuths and with the rotor fit, degrees.
     pub rotor_fit: [f64; 2],
     /// Wall-clock seconds of the study.
@@ -693,6 +737,15 @@ pub fn run(options: &StudyOptions) -> Result<StudyResults> {
     });
     let _ = std::fs::remove_dir_all(&session.dir);
 
+    // Heading calibration: the IMU's heading biased by 3°, estimated from
+    // the GNSS course over ground of a shuttle drive.
+    let (heading_row, heading) = heading_study(work, quick)?;
+    rows.push(heading_row);
+
+    // Ghosts of a polished panel, removed by the filter along the beam.
+    let (ghost_row, ghosts) = ghost_study(work)?;
+    rows.push(ghost_row);
+
     // Datasheet noise, propagated.
     let noise = noise_study(work, &base, options)?;
 
@@ -718,11 +771,150 @@ pub fn run(options: &StudyOptions) -> Result<StudyResults> {
         interpolation_midpoint,
         clock_modes,
         noise,
+        heading,
+        ghosts,
         rotor_fit,
         elapsed_s: started.elapsed().as_secs_f64(),
     };
     report::write(&results, options)?;
     Ok(results)
+}
+
+/// The shuttle with a 3° heading bias: the estimate from its IMU and GNSS
+/// alone (LiDAR off, the whole drive), then a LiDAR stretch of the same drive
+/// georeferenced with the rig's 0° and with the estimate.
+fn heading_study(work: &Path, quick: bool) -> Result<(CorrectionRow, HeadingStudy)> {
+    use georef::heading_calibration::{HeadingCalibrationOptions, estimate_heading_offset};
+    let scene = Scene::from_toml_str(HEADING_SHUTTLE)?;
+    let bias_deg = scene.imu.heading_bias_deg;
+    let session = Session::simulate(work, "heading_navigation", scene.clone())?;
+    let navigation =
+        georef::navigation::read_session(&std::fs::read(session.dir.join("session.mcap"))?)?;
+    let estimate = estimate_heading_offset(
+        &navigation.attitudes,
+        &navigation.positions,
+        &HeadingCalibrationOptions {
+            imu_mount_rpy_deg: session.rig.imu.mount_rpy_deg,
+            antenna_lever_arm_m: session.rig.gnss.antenna_lever_arm_m,
+            ..HeadingCalibrationOptions::default()
+        },
+    )?;
+    let _ = std::fs::remove_dir_all(&session.dir);
+
+    let mut scene = scene;
+    scene.lidar.enabled = true;
+    scene.duration_s = if quick { 1.0 } else { 4.0 };
+    // The same drive with an unbiased IMU, rigged right.
+    let mut unbiased_scene = scene.clone();
+    unbiased_scene.imu.heading_bias_deg = 0.0;
+    unbiased_scene.rig.imu.heading_offset_deg = 0.0;
+    unbiased_scene.measured.heading_offset_deg = Some(0.0);
+    let unbiased = Session::simulate(work, "heading_unbiased", unbiased_scene)?;
+    let (_, cloud) = unbiased.convert("unbiased", &unbiased.rig, &base_options())?;
+    let unbiased_mm = Reference::new(&unbiased, cloud, 2e-6)?.rms_error_mm();
+    let _ = std::fs::remove_dir_all(&unbiased.dir);
+    let session = Session::simulate(work, "heading", scene)?;
+    let mut calibrated = session.rig.clone();
+    calibrated.imu.heading_offset_deg = estimate.heading_offset_deg;
+    let (_, cloud) = session.convert("calibrated", &calibrated, &base_options())?;
+    let reference = Reference::new(&session, cloud, 2e-6)?;
+    let (_, cloud) = session.convert("uncalibrated", &session.rig, &base_options())?;
+    let variant = Variant::new(&reference, cloud)?;
+    // The fix holds the antenna: a heading error δ turns every point about
+    // the vertical through the antenna, by the chord 2·sin(δ/2)·h.
+    let chord = |t: &TruthPoint| -> f64 {
+        let antenna = session.sim.true_antenna_position(session.tau(t.time_gps_s));
+        let w = t.position - antenna;
+        2.0 * (bias_deg.to_radians() / 2.0).sin().abs() * w.x.hypot(w.y)
+    };
+    let row = variant.row(
+        "Heading calibration (`calibrate heading`)",
+        &format!(
+            "shuttle at 6 m/s, IMU heading biased {bias_deg}°, estimate {:.3}° ± {:.3}°",
+            estimate.heading_offset_deg, estimate.sigma_deg
+        ),
+        "2·sin(δ/2)·h, h: horizontal distance from the antenna",
+        Some(&|_, t| chord(t)),
+    );
+    let _ = std::fs::remove_dir_all(&session.dir);
+    Ok((
+        row,
+        HeadingStudy {
+            bias_deg,
+            estimate_deg: estimate.heading_offset_deg,
+            sigma_deg: estimate.sigma_deg,
+            segments: estimate.segments.len(),
+            both_directions: estimate.both_directions,
+            unbiased_mm,
+        },
+    ))
+}
+
+/// The polished panel: ghosts behind it (the simulator knows which returns
+/// are ghosts), removed by `filter --ghosts`; errors as distances to the
+/// scene's surfaces (a ghost is where the sensor says, far from any).
+fn ghost_study(work: &Path) -> Result<(CorrectionRow, GhostStudy)> {
+    let scene = Scene::from_toml_str(POLISHED_WALL)?;
+    let session = Session::simulate(work, "ghosts", scene)?;
+    let (_, cloud) = session.convert("unfiltered", &session.rig, &base_options())?;
+    let unfiltered = session.dir.join("unfiltered.las");
+    let filtered = session.dir.join("filtered.las");
+    let config = clean::FilterConfig {
+        ghosts: Some(clean::GhostConfig::default()),
+        ..clean::FilterConfig::default()
+    };
+    clean::filter_file(
+        &unfiltered,
+        &filtered,
+        &config,
+        &clean::TileOptions::default(),
+        &|_, _| {},
+    )?;
+    let kept = StudyCloud::read(&filtered)?;
+    let world = session.sim.world();
+    let surface_rms =
+        |c: &StudyCloud| rms(c.xyz.iter().map(|p| world.distance_to_nearest(p))) * 1e3;
+    let count = |c: &StudyCloud| -> (usize, usize) {
+        let truth = c.match_truth(&session.truth, 2e-6);
+        let ghosts = truth.iter().flatten().filter(|t| t.ghost).count();
+        (ghosts, truth.iter().flatten().count() - ghosts)
+    };
+    let (ghosts, true_points) = count(&cloud);
+    let true_only = rms(cloud
+        .match_truth(&session.truth, 2e-6)
+        .iter()
+        .zip(&cloud.xyz)
+        .filter(|(t, _)| t.is_some_and(|t| !t.ghost))
+        .map(|(_, p)| world.distance_to_nearest(p)))
+        * 1e3;
+    let (ghosts_left, true_left) = count(&kept);
+    let study = GhostStudy {
+        ghosts,
+        ghosts_removed: ghosts - ghosts_left,
+        true_points,
+        true_points_removed: true_points - true_left,
+        rms_to_surface_before_mm: surface_rms(&cloud),
+        rms_to_surface_after_mm: surface_rms(&kept),
+        rms_to_surface_true_only_mm: true_only,
+    };
+    let row = CorrectionRow {
+        correction: "Outlier filtering (ghosts along the beam)".into(),
+        scenario: format!(
+            "polished panel: {} ghosts, {:.1} % removed; {:.3} % of true points removed \
+             (errors: RMS distance to the scene's surfaces)",
+            study.ghosts,
+            100.0 * study.ghosts_removed as f64 / study.ghosts.max(1) as f64,
+            100.0 * study.true_points_removed as f64 / study.true_points.max(1) as f64
+        ),
+        without_mm: study.rms_to_surface_before_mm,
+        with_mm: study.rms_to_surface_after_mm,
+        effect_mm: None,
+        predicted_mm: None,
+        formula: "—".into(),
+        points: cloud.len(),
+    };
+    let _ = std::fs::remove_dir_all(&session.dir);
+    Ok((row, study))
 }
 
 /// RMS error of the firings' rotor azimuths, degrees, decoded from the

@@ -337,6 +337,62 @@ pub(super) fn write(results: &StudyResults, options: &StudyOptions) -> Result<()
     }
     let _ = writeln!(md);
 
+    let h = &results.heading;
+    let _ = writeln!(md, "## Heading calibration\n");
+    let _ = writeln!(
+        md,
+        "The IMU's heading is biased by {}° (the rig says 0°). `calibrate heading` \
+         compares the IMU heading with the GNSS course over ground on straight, fast \
+         stretches of the whole shuttle drive ({} segments, both directions: {}) and \
+         finds **{:.4}° ± {:.4}°** for the rig's `heading_offset_deg` (the truth is \
+         {}°, error {:.4}°). With it, the cloud's error is {} mm; the same drive with \
+         an unbiased IMU gives {} mm (IMU heading noise 0.05°, GNSS 1 cm); without it, \
+         {} mm.\n",
+        h.bias_deg,
+        h.segments,
+        if h.both_directions { "yes" } else { "no" },
+        h.estimate_deg,
+        h.sigma_deg,
+        -h.bias_deg,
+        (h.estimate_deg + h.bias_deg).abs(),
+        fmt_mm(
+            results
+                .rows
+                .iter()
+                .find(|r| r.correction.starts_with("Heading"))
+                .map_or(f64::NAN, |r| r.with_mm)
+        ),
+        fmt_mm(h.unbiased_mm),
+        fmt_mm(
+            results
+                .rows
+                .iter()
+                .find(|r| r.correction.starts_with("Heading"))
+                .map_or(f64::NAN, |r| r.without_mm)
+        ),
+    );
+    let g = &results.ghosts;
+    let _ = writeln!(md, "## Ghost points\n");
+    let _ = writeln!(
+        md,
+        "A polished panel reflects part of the beams on to a building behind it: the \
+         sensor reports the whole path along the original beam, so those returns lie \
+         far behind the panel (the thesis's polished wall edge). The simulator knows \
+         which returns are ghosts. `filter --ghosts` (a return of a ring far behind the \
+         returns the same laser saw just before and just after) removes **{} of {} \
+         ghosts ({:.2} %)** and **{} of {} true points ({:.3} %)**. RMS distance to the \
+         scene's surfaces: {} mm before, {} mm after; the true returns alone: {} mm.\n",
+        g.ghosts_removed,
+        g.ghosts,
+        100.0 * g.ghosts_removed as f64 / g.ghosts.max(1) as f64,
+        g.true_points_removed,
+        g.true_points,
+        100.0 * g.true_points_removed as f64 / g.true_points.max(1) as f64,
+        fmt_mm(g.rms_to_surface_before_mm),
+        fmt_mm(g.rms_to_surface_after_mm),
+        fmt_mm(g.rms_to_surface_true_only_mm)
+    );
+
     let _ = writeln!(md, "## Datasheet noise, propagated\n");
     let _ = writeln!(
         md,
