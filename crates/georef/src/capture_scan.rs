@@ -9,7 +9,9 @@ use vlp16::detect::{ModelEvidence, detect_model};
 use vlp16::packet::{DataPacket, PositionPacket, PpsStatus};
 
 use crate::error::Result;
-use crate::velodyne_input::{Container, InputCounts, InputOptions, PayloadKind, for_each_payload};
+use crate::velodyne_input::{
+    Container, InputCounts, InputOptions, InputWalk, PayloadKind, VelodynePayload, for_each_payload,
+};
 
 /// Data packets used to decide the model.
 const DETECTION_PACKETS: usize = 1000;
@@ -144,40 +146,78 @@ pub fn scan_capture_with_progress(
     options: InputOptions,
     progress: &dyn Fn(u64),
 ) -> Result<CaptureScan> {
+    let mut scanner = CaptureScanner::new();
     let mut records = 0u64;
-    let mut detection: Vec<Vec<u8>> = Vec::new();
-    let mut scan = CaptureScan {
-        container: Container::Pcap,
-        counts: InputCounts::default(),
-        model: None,
-        return_modes: BTreeMap::new(),
-        bad_data_packets: 0,
-        sensor_span_s: None,
-        host_span_ns: None,
-        gaps: Vec::new(),
-        pps: BTreeMap::new(),
-        nmea_valid: 0,
-        nmea_invalid: 0,
-        hour: None,
-        returns: 0,
-        counter_wraps: 0,
-        container_error: None,
-    };
-    let mut tracker = HourTracker::new(0.0);
-    // Host receive times of the data packets of each counter hour (index =
-    // wraps so far), and the first valid $GPRMC (fix, counter, host time):
-    // the fix is placed in the data's hours after the walk, so position
-    // packets need not be interleaved with the data in time order.
-    let mut hour_host_ns: Vec<Option<(i64, i64)>> = Vec::new();
-    let mut first_fix: Option<(f64, u32, Option<i64>)> = None;
-    let mut previous_t: Option<f64> = None;
-    let mut data_index = 0u64;
-    let mut nominal_period_us: Option<f64> = None;
     let walk = for_each_payload(bytes, options, |payload| {
         records += 1;
         if records.is_multiple_of(4096) {
             progress(payload.offset);
         }
+        scanner.push(&payload);
+        Ok(())
+    })?;
+    Ok(scanner.finish(&walk))
+}
+
+/// The scan of a capture built one payload at a time, in stream order: what
+/// [`scan_capture`] does over a file, and what a live georeferencer does as
+/// the packets arrive, so both decide the model and the hour identically.
+#[derive(Debug, Clone)]
+pub struct CaptureScanner {
+    scan: CaptureScan,
+    detection: Vec<Vec<u8>>,
+    tracker: HourTracker,
+    // Host receive times of the data packets of each counter hour (index =
+    // wraps so far), and the first valid $GPRMC (fix, counter, host time):
+    // the fix is placed in the data's hours at the end, so position
+    // packets need not be interleaved with the data in time order.
+    hour_host_ns: Vec<Option<(i64, i64)>>,
+    first_fix: Option<(f64, u32, Option<i64>)>,
+    previous_t: Option<f64>,
+    data_index: u64,
+    nominal_period_us: Option<f64>,
+}
+
+impl Default for CaptureScanner {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl CaptureScanner {
+    /// A scanner that has seen nothing.
+    pub fn new() -> Self {
+        CaptureScanner {
+            scan: CaptureScan {
+                container: Container::Pcap,
+                counts: InputCounts::default(),
+                model: None,
+                return_modes: BTreeMap::new(),
+                bad_data_packets: 0,
+                sensor_span_s: None,
+                host_span_ns: None,
+                gaps: Vec::new(),
+                pps: BTreeMap::new(),
+                nmea_valid: 0,
+                nmea_invalid: 0,
+                hour: None,
+                returns: 0,
+                counter_wraps: 0,
+                container_error: None,
+            },
+            detection: Vec::new(),
+            tracker: HourTracker::new(0.0),
+            hour_host_ns: Vec::new(),
+            first_fix: None,
+            previous_t: None,
+            data_index: 0,
+            nominal_period_us: None,
+        }
+    }
+
+    /// Feeds one payload.
+    pub fn push(&mut self, payload: &VelodynePayload<'_>) {
+        let scan = &mut self.scan;
         if let Some(t) = payload.host_time_ns {
             let span = scan.host_span_ns.get_or_insert((t, t));
             span.0 = span.0.min(t);
@@ -187,7 +227,7 @@ pub fn scan_capture_with_progress(
             PayloadKind::Data => {
                 let Ok(packet) = DataPacket::from_bytes(payload.bytes) else {
                     scan.bad_data_packets += 1;
-                    return Ok(());
+                    return;
                 };
                 *scan
                     .return_modes
@@ -200,92 +240,164 @@ pub fn scan_capture_with_progress(
                     .filter(|c| c.distance.get() != 0)
                     .count() as u64;
                 let us = packet.timestamp_us();
-                let t = tracker.hour_of(us) + f64::from(us) * 1e-6;
+                let t = self.tracker.hour_of(us) + f64::from(us) * 1e-6;
                 if let Some(host) = payload.host_time_ns {
                     let k = (t / 3600.0).floor().max(0.0) as usize;
-                    if hour_host_ns.len() <= k {
-                        hour_host_ns.resize(k + 1, None);
+                    if self.hour_host_ns.len() <= k {
+                        self.hour_host_ns.resize(k + 1, None);
                     }
-                    let r = hour_host_ns[k].get_or_insert((host, host));
+                    let r = self.hour_host_ns[k].get_or_insert((host, host));
                     r.0 = r.0.min(host);
                     r.1 = r.1.max(host);
                 }
                 let span = scan.sensor_span_s.get_or_insert((t, t));
                 span.0 = span.0.min(t);
                 span.1 = span.1.max(t);
-                if detection.len() < DETECTION_PACKETS {
-                    detection.push(payload.bytes.to_vec());
-                    if detection.len() == DETECTION_PACKETS {
-                        let views: Vec<&DataPacket> = detection
+                if self.detection.len() < DETECTION_PACKETS {
+                    self.detection.push(payload.bytes.to_vec());
+                    if self.detection.len() == DETECTION_PACKETS {
+                        let views: Vec<&DataPacket> = self
+                            .detection
                             .iter()
                             .filter_map(|b| DataPacket::from_bytes(b).ok())
                             .collect();
                         scan.model = detect_model(&views);
-                        nominal_period_us = scan.model.as_ref().and_then(|m| m.packet_period_us);
+                        self.nominal_period_us =
+                            scan.model.as_ref().and_then(|m| m.packet_period_us);
                     }
                 }
-                if let (Some(prev_t), Some(period)) = (previous_t, nominal_period_us) {
+                if let (Some(prev_t), Some(period)) = (self.previous_t, self.nominal_period_us) {
                     let dt_us = (t - prev_t) * 1e6;
                     if dt_us > 1.5 * period {
                         scan.gaps.push(PacketGap {
-                            packet: data_index,
+                            packet: self.data_index,
                             duration_s: dt_us * 1e-6,
                             missing_packets: ((dt_us / period).round() as u64).saturating_sub(1),
                         });
                     }
                 }
-                previous_t = Some(t);
-                data_index += 1;
+                self.previous_t = Some(t);
+                self.data_index += 1;
             }
             PayloadKind::Position => {
                 let Ok(packet) = PositionPacket::from_bytes(payload.bytes) else {
-                    return Ok(());
+                    return;
                 };
                 *scan.pps.entry(pps_name(packet.pps())).or_default() += 1;
                 let sentence = packet.nmea_sentence();
                 if sentence.is_empty() {
-                    return Ok(());
+                    return;
                 }
                 match nmea_time(sentence) {
                     NmeaTime::NoFix => scan.nmea_valid += 1,
                     NmeaTime::Fix(fix) => {
                         scan.nmea_valid += 1;
-                        if first_fix.is_none() {
-                            first_fix = Some((fix, packet.timestamp_us(), payload.host_time_ns));
+                        if self.first_fix.is_none() {
+                            self.first_fix =
+                                Some((fix, packet.timestamp_us(), payload.host_time_ns));
                         }
                     }
                     NmeaTime::Invalid => scan.nmea_invalid += 1,
                 }
             }
         }
-        Ok(())
-    })?;
-    if scan.model.is_none() && !detection.is_empty() {
-        let views: Vec<&DataPacket> = detection
-            .iter()
-            .filter_map(|b| DataPacket::from_bytes(b).ok())
-            .collect();
-        scan.model = detect_model(&views);
-        // Fewer packets than the detection window: they are all in hand, so
-        // judge the gaps from them now that the period is known.
-        if let Some(period) = scan.model.as_ref().and_then(|m| m.packet_period_us) {
-            scan.gaps = gaps_in(&views, period);
+    }
+
+    /// Data packets fed so far that parsed.
+    pub fn data_packets(&self) -> u64 {
+        self.data_index
+    }
+
+    /// The model evidence, once the first data packets that decide it
+    /// (1000, or all of a shorter capture at [`finish`](Self::finish)) are
+    /// in: it does not change after that.
+    pub fn model(&self) -> Option<&ModelEvidence> {
+        self.scan.model.as_ref()
+    }
+
+    /// The hour the first valid $GPRMC gives, once the data packets seen so
+    /// far place it: its counter falls inside their span in one hour (a
+    /// capture longer than an hour may later offer another, chosen by host
+    /// time at the end). None before that.
+    pub fn settled_hour(&self) -> Option<HourFix> {
+        let (fix, counter_us, host) = self.first_fix?;
+        if !counter_inside(counter_us, self.scan.sensor_span_s) {
+            return None;
         }
+        Some(place_fix(
+            fix,
+            counter_us,
+            host,
+            &self.hour_host_ns,
+            self.scan.sensor_span_s,
+        ))
     }
-    if let Some((fix, counter_us, host)) = first_fix {
-        let k = fix_hour_index(counter_us, host, &hour_host_ns, scan.sensor_span_s);
-        let hour = hour_start_unix(fix, counter_us);
-        scan.hour = Some(HourFix {
-            first_packet_hour_unix: hour - 3600.0 * f64::from(k),
-            wraps_before_fix: k,
-            fix_unix: fix,
-        });
+
+    /// Whether a valid $GPRMC has been seen.
+    pub fn has_fix(&self) -> bool {
+        self.first_fix.is_some()
     }
-    scan.counter_wraps = tracker.wraps();
-    scan.container = walk.container;
-    scan.counts = walk.counts;
-    scan.container_error = walk.container_error;
-    Ok(scan)
+
+    /// The scan of everything fed, with the walk's container and counts.
+    pub fn finish(mut self, walk: &InputWalk) -> CaptureScan {
+        let scan = &mut self.scan;
+        if scan.model.is_none() && !self.detection.is_empty() {
+            let views: Vec<&DataPacket> = self
+                .detection
+                .iter()
+                .filter_map(|b| DataPacket::from_bytes(b).ok())
+                .collect();
+            scan.model = detect_model(&views);
+            // Fewer packets than the detection window: they are all in hand, so
+            // judge the gaps from them now that the period is known.
+            if let Some(period) = scan.model.as_ref().and_then(|m| m.packet_period_us) {
+                scan.gaps = gaps_in(&views, period);
+            }
+        }
+        if let Some((fix, counter_us, host)) = self.first_fix {
+            scan.hour = Some(place_fix(
+                fix,
+                counter_us,
+                host,
+                &self.hour_host_ns,
+                scan.sensor_span_s,
+            ));
+        }
+        scan.counter_wraps = self.tracker.wraps();
+        scan.container = walk.container;
+        scan.counts = walk.counts;
+        scan.container_error = walk.container_error.clone();
+        self.scan
+    }
+}
+
+fn place_fix(
+    fix: f64,
+    counter_us: u32,
+    host: Option<i64>,
+    hour_host_ns: &[Option<(i64, i64)>],
+    span_s: Option<(f64, f64)>,
+) -> HourFix {
+    let k = fix_hour_index(counter_us, host, hour_host_ns, span_s);
+    let hour = hour_start_unix(fix, counter_us);
+    HourFix {
+        first_packet_hour_unix: hour - 3600.0 * f64::from(k),
+        wraps_before_fix: k,
+        fix_unix: fix,
+    }
+}
+
+/// Whether a counter falls inside the data's span in some hour.
+fn counter_inside(counter_us: u32, span_s: Option<(f64, f64)>) -> bool {
+    let Some((first, last)) = span_s else {
+        return false;
+    };
+    let c = f64::from(counter_us) * 1e-6;
+    let hours = ((last / 3600.0).floor().max(0.0) as u32).min(100_000);
+    (0..=hours).any(|k| {
+        let t = f64::from(k) * 3600.0 + c;
+        t >= first && t <= last
+    })
 }
 
 /// Which counter hour of the data packets (0 = the first packet's) a

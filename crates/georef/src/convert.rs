@@ -38,6 +38,7 @@ use crate::trajectory::{
     LinearPoseSpan, NoPose, OrientationInterp, PoseTrack, PositionInterp, TrackConfig, TrackStats,
 };
 use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
+use sensors::records::{AttitudeSample, PositionFix};
 
 /// Stage drop index: no pose, outside the trajectory.
 pub const DROP_OUTSIDE: usize = 0;
@@ -219,10 +220,9 @@ impl OutputFrame {
 /// Longest span over which SLERP poses are taken as linear in time, seconds.
 pub const POSE_SPAN_S: f64 = 1e-4;
 
-/// The georeferencing chain, applied per point.
-pub struct GeorefStage<'a> {
-    /// The trajectory.
-    pub track: &'a PoseTrack,
+/// The georeferencing chain, applied per point on a trajectory.
+#[derive(Debug, Clone)]
+pub struct GeorefChain {
     /// Boresight: LiDAR frame → vehicle frame.
     pub mount: Rotation3<f64>,
     /// The LiDAR's optical centre in the vehicle frame, metres.
@@ -235,6 +235,14 @@ pub struct GeorefStage<'a> {
     pub point_source_id: u16,
 }
 
+/// The georeferencing chain on one trajectory: `convert`'s stage.
+pub struct GeorefStage<'a> {
+    /// The trajectory.
+    pub track: &'a PoseTrack,
+    /// The chain.
+    pub chain: GeorefChain,
+}
+
 impl PointStage for GeorefStage<'_> {
     fn process(
         &self,
@@ -243,8 +251,24 @@ impl PointStage for GeorefStage<'_> {
         out: &mut PackedSlab,
         drops: &mut StageDrops,
     ) {
+        self.chain.process(self.track, batch, packer, out, drops);
+    }
+}
+
+impl GeorefChain {
+    /// Packs the points of `batch` that have a pose on `track` into `out`
+    /// in the output frame (metres), counting the others in `drops`
+    /// ([`DROP_OUTSIDE`], [`DROP_GAP`], [`DROP_FIX`]).
+    pub fn process(
+        &self,
+        track: &PoseTrack,
+        batch: &PointBatch,
+        packer: &RecordPacker,
+        out: &mut PackedSlab,
+        drops: &mut StageDrops,
+    ) {
         packer.reserve(out, batch.len());
-        let mut cursor = self.track.cursor();
+        let mut cursor = track.cursor();
         // SLERP poses come as short spans linear in time, exact at both
         // ends and within micrometres in between (PoseCursor::linear_span):
         // two exact poses per 100 µs instead of one per point.
@@ -352,24 +376,24 @@ pub fn hour_from_trajectory(span: (f64, f64), track: (f64, f64), leap_seconds: i
         .unwrap_or(base)
 }
 
-/// Runs `convert`: georeferences the capture `lidar` with the navigation
-/// streams into `output`, and writes the trajectory CSV when asked.
-#[allow(clippy::too_many_arguments)]
-pub fn convert(
-    lidar: &[u8],
-    scan: &CaptureScan,
-    navigation: &Navigation,
-    rig: &Rig,
-    options: &ConvertOptions,
-    output: &Path,
-    trajectory_out: Option<&Path>,
-    progress: &(dyn Fn(u64) + Sync),
-) -> Result<ConvertSummary> {
+/// Attitudes and positions on the GPS time scale, as the rig's clocks ask.
+#[derive(Debug, Clone, Default)]
+pub struct TimedNavigation {
+    /// Attitude samples, GPS seconds (after `time.imu_offset_s`).
+    pub attitudes: Vec<AttitudeSample>,
+    /// Position fixes, GPS seconds.
+    pub positions: Vec<PositionFix>,
+    /// The streams synchronised to the host clock (`host` mode).
+    pub clocks: Vec<StreamClock>,
+}
+
+/// Puts the navigation on GPS time: the devices' GPS time, their own clocks
+/// synchronised to the host receive times (`host`), or the receive times
+/// (`receive`); then the fixed IMU offset.
+pub fn timed_navigation(rig: &Rig, navigation: &Navigation) -> Result<TimedNavigation> {
     let leap = rig.time.leap_seconds;
     let sync = SyncConfig::default();
     let mut clocks = Vec::new();
-    // Attitude and position times: the devices' GPS time, or their own
-    // clocks synchronised to the host receive times; then the fixed offset.
     let mut attitudes = navigation.attitudes.clone();
     let mut positions = navigation.positions.clone();
     match rig.time.imu {
@@ -399,30 +423,165 @@ pub fn convert(
             a.time.seconds += rig.time.imu_offset_s;
         }
     }
-    let origin = enu_origin(rig, navigation)?;
+    Ok(TimedNavigation {
+        attitudes,
+        positions,
+        clocks,
+    })
+}
+
+/// The trajectory's configuration: the rig's, around `origin`, with the
+/// position interpolation of `options`.
+pub fn track_config(rig: &Rig, options: &ConvertOptions, origin: Geodetic) -> Result<TrackConfig> {
     let mut config = TrackConfig::from_rig(rig, origin)?;
     config.position_interp = options.position;
-    let track = PoseTrack::new(&config, &attitudes, &positions)?;
+    Ok(config)
+}
+
+/// The packet clock of `time.lidar = "gps"` with the hour from $GPRMC (or
+/// the trajectory): UNIX start of the first packet's hour `hour_unix`.
+pub fn gps_packet_clock(
+    rig: &Rig,
+    source: HourSource,
+    hour_unix: f64,
+) -> (HourSource, f64, PacketClock) {
+    let first_hour_s =
+        sensors::time::gps_from_unix(hour_unix, rig.time.leap_seconds) + rig.time.lidar_offset_s;
+    (source, hour_unix, PacketClock::Hour(first_hour_s))
+}
+
+/// The packet clock of `time.lidar = "receive"`: each packet at its receive
+/// time; the hour reported is that of the first data packet's receipt
+/// (`first_host_s`, UNIX seconds).
+pub fn received_packet_clock(rig: &Rig, first_host_s: f64) -> (HourSource, f64, PacketClock) {
+    let hour = (first_host_s / 3600.0).floor() * 3600.0;
+    (
+        HourSource::ReceiveTime,
+        hour,
+        PacketClock::Received {
+            leap_seconds: rig.time.leap_seconds,
+            offset_s: rig.time.lidar_offset_s,
+        },
+    )
+}
+
+/// The packet clock `convert` uses for `time.lidar` = `gps` (hour from the
+/// scan's $GPRMC, else the one that puts the packets inside the trajectory
+/// span `track_span`, GPS seconds) or `receive` (`first_host_s` gives the
+/// first data packet's receipt, UNIX seconds). `host` mode is not handled
+/// here (it needs the whole capture).
+pub fn lidar_packet_clock(
+    rig: &Rig,
+    scan: &CaptureScan,
+    track_span: (f64, f64),
+    first_host_s: impl FnOnce() -> Result<f64>,
+) -> Result<(HourSource, f64, PacketClock)> {
+    Ok(match rig.time.lidar {
+        ClockSource::Receive => received_packet_clock(rig, first_host_s()?),
+        ClockSource::Host => {
+            return Err(Error::NoData(
+                "time.lidar = \"host\" needs the clock sync over the whole capture".into(),
+            ));
+        }
+        ClockSource::Gps => match scan.hour {
+            Some(h) => gps_packet_clock(rig, HourSource::Gprmc, h.first_packet_hour_unix),
+            None => {
+                let span = scan
+                    .sensor_span_s
+                    .ok_or_else(|| Error::NoData("no data packets".into()))?;
+                gps_packet_clock(
+                    rig,
+                    HourSource::Trajectory,
+                    hour_from_trajectory(span, track_span, rig.time.leap_seconds),
+                )
+            }
+        },
+    })
+}
+
+/// What georeferences a model's packets for a rig around an ENU origin:
+/// the decoder, the per-point chain and the cloud's layout.
+#[derive(Debug, Clone)]
+pub struct LidarSetup {
+    /// The decoder (rig ranges, `options`' calibration and firing models).
+    pub decoder: Decoder,
+    /// The per-point chain (boresight, lever arm, output frame).
+    pub chain: GeorefChain,
+    /// The cloud's layout (offset near the origin, CRS, extra bytes).
+    pub cloud_options: CloudOptions,
+}
+
+impl LidarSetup {
+    /// The setup `convert` uses.
+    pub fn new(
+        rig: &Rig,
+        options: &ConvertOptions,
+        model: Model,
+        origin: Geodetic,
+    ) -> Result<LidarSetup> {
+        let decoder_config = DecoderConfig {
+            min_range_m: rig.lidar.min_range_m,
+            max_range_m: rig.lidar.max_range_m,
+            firing_azimuth: options.firing_azimuth,
+            firing_time: options.firing_time,
+            ..DecoderConfig::default()
+        };
+        let decoder = match &options.calibration {
+            Some(c) => Decoder::with_calibration(model, c.clone(), decoder_config)?,
+            None => Decoder::new(model, decoder_config),
+        };
+        let frame = OutputFrame::new(rig.output.crs, LocalTangentPlane::new(origin))?;
+        let cloud_options = CloudOptions {
+            offset: frame.las_offset()?,
+            time: LasTime::AdjustedStandardGps,
+            wkt: Some(frame.wkt()),
+            extra: ExtraLayout::RingRange.dimensions(),
+            system_identifier: model.name().to_owned(),
+            ..CloudOptions::default()
+        };
+        Ok(LidarSetup {
+            decoder,
+            chain: GeorefChain {
+                mount: rig.lidar.mount_rotation(),
+                lever_arm_m: Vector3::from(rig.lidar.lever_arm_m),
+                frame,
+                orientation: options.orientation,
+                point_source_id: 0,
+            },
+            cloud_options,
+        })
+    }
+}
+
+/// Runs `convert`: georeferences the capture `lidar` with the navigation
+/// streams into `output`, and writes the trajectory CSV when asked.
+#[allow(clippy::too_many_arguments)]
+pub fn convert(
+    lidar: &[u8],
+    scan: &CaptureScan,
+    navigation: &Navigation,
+    rig: &Rig,
+    options: &ConvertOptions,
+    output: &Path,
+    trajectory_out: Option<&Path>,
+    progress: &(dyn Fn(u64) + Sync),
+) -> Result<ConvertSummary> {
+    let leap = rig.time.leap_seconds;
+    let timed = timed_navigation(rig, navigation)?;
+    let mut clocks = timed.clocks;
+    let origin = enu_origin(rig, navigation)?;
+    let config = track_config(rig, options, origin)?;
+    let track = PoseTrack::new(&config, &timed.attitudes, &timed.positions)?;
 
     let model = options
         .model
         .or_else(|| rig_model(rig.lidar.model))
         .or(scan.model.as_ref().map(|e| e.model))
         .ok_or_else(|| Error::NoData("no Velodyne data packets in the LiDAR input".into()))?;
-    let decoder_config = DecoderConfig {
-        min_range_m: rig.lidar.min_range_m,
-        max_range_m: rig.lidar.max_range_m,
-        firing_azimuth: options.firing_azimuth,
-        firing_time: options.firing_time,
-        ..DecoderConfig::default()
-    };
-    let decoder = match &options.calibration {
-        Some(c) => Decoder::with_calibration(model, c.clone(), decoder_config)?,
-        None => Decoder::new(model, decoder_config),
-    };
+    let setup = LidarSetup::new(rig, options, model, origin)?;
 
     let (hour_source, hour_start_unix, packet_clock) = if rig.time.lidar == ClockSource::Host {
-        let clock = lidar_clock(lidar, options.input, model, sync)?;
+        let clock = lidar_clock(lidar, options.input, model, SyncConfig::default())?;
         let mapped = MappedPacketClock::new(clock.clone(), leap, rig.time.lidar_offset_s);
         let first_host = clock
             .report
@@ -433,59 +592,24 @@ pub fn convert(
         clocks.insert(0, clock);
         let hour = (first_host / 3600.0).floor() * 3600.0;
         (HourSource::HostClock, hour, PacketClock::Mapped(mapped))
-    } else if rig.time.lidar == ClockSource::Receive {
-        let first_host = first_host_time_s(lidar, options.input)?;
-        let hour = (first_host / 3600.0).floor() * 3600.0;
-        (
-            HourSource::ReceiveTime,
-            hour,
-            PacketClock::Received {
-                leap_seconds: leap,
-                offset_s: rig.time.lidar_offset_s,
-            },
-        )
     } else {
-        let (source, hour) = match scan.hour {
-            Some(h) => (HourSource::Gprmc, h.first_packet_hour_unix),
-            None => {
-                let span = scan
-                    .sensor_span_s
-                    .ok_or_else(|| Error::NoData("no data packets".into()))?;
-                let track_span = (track.start_s(), track.end_s());
-                (
-                    HourSource::Trajectory,
-                    hour_from_trajectory(span, track_span, leap),
-                )
-            }
-        };
-        let first_hour_s = sensors::time::gps_from_unix(hour, leap) + rig.time.lidar_offset_s;
-        (source, hour, PacketClock::Hour(first_hour_s))
+        lidar_packet_clock(rig, scan, (track.start_s(), track.end_s()), || {
+            first_host_time_s(lidar, options.input)
+        })?
     };
 
-    let frame = OutputFrame::new(rig.output.crs, LocalTangentPlane::new(origin))?;
-    let cloud_options = CloudOptions {
-        offset: frame.las_offset()?,
-        time: LasTime::AdjustedStandardGps,
-        wkt: Some(frame.wkt()),
-        extra: ExtraLayout::RingRange.dimensions(),
-        system_identifier: model.name().to_owned(),
-        ..CloudOptions::default()
-    };
+    let frame = setup.chain.frame.clone();
     let stage = GeorefStage {
         track: &track,
-        mount: rig.lidar.mount_rotation(),
-        lever_arm_m: Vector3::from(rig.lidar.lever_arm_m),
-        frame: frame.clone(),
-        orientation: options.orientation,
-        point_source_id: 0,
+        chain: setup.chain,
     };
     let result = pipeline::run(
         lidar,
         options.input,
-        &decoder,
+        &setup.decoder,
         packet_clock,
         &stage,
-        cloud_options,
+        setup.cloud_options,
         output,
         progress,
     )?;

@@ -8,6 +8,7 @@ pub mod convert;
 pub mod error;
 pub mod geodesy;
 pub mod las_output;
+pub mod live;
 pub mod navigation;
 pub mod pipeline;
 pub mod rig;

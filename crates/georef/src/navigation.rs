@@ -123,71 +123,160 @@ pub fn read_log(
 }
 
 /// Reads the IMU and GNSS channels of an MCAP session (DESIGN §6 raw
-/// channels, with host receive times; ROS 2 `sensor_msgs` Imu/NavSatFix).
+/// channels, with host receive times; ROS 2 `sensor_msgs` Imu/NavSatFix):
+/// every message through a [`SessionNavigation`], in file order.
 pub fn read_session(bytes: &[u8]) -> Result<Navigation> {
     let mut reader = SessionReader::new(bytes)?;
-    let mut nav = Navigation::default();
-    let mut mip = MipRecords::new();
-    let mut mip_attitudes = MipAttitudes::default();
-    let mut sbp = SbpRecords::new();
-    let mut sbp_positions = Vec::new();
-    let mut novatel = Vec::new();
-    let mut nmea = Vec::new();
+    let mut session = SessionNavigation::new();
     while let Some(message) = reader.next_message() {
-        let host = i64::try_from(message.log_time_ns).ok();
-        match &message.channel.stream {
+        session.push(
+            &message.channel.stream,
+            message.data,
+            message.file_offset,
+            message.log_time_ns,
+        );
+    }
+    session.finish()
+}
+
+/// The navigation of a session built one message at a time, in the order
+/// the messages were written (file order): what [`read_session`] does, and
+/// what a live georeferencer does as the messages arrive, so both decode
+/// the streams identically.
+///
+/// [`snapshot`](Self::snapshot) gives the navigation of the messages so far
+/// (without a GNSS epoch still being assembled); for the raw MIP, SBP and
+/// ROS 2 streams each snapshot holds the previous one's measurements and
+/// more (NovAtel and NMEA logs are re-read whole: their first date may come
+/// from a later sentence).
+///
+/// ```
+/// use georef::navigation::SessionNavigation;
+/// use sensors::mcap::SessionStream;
+/// let mut session = SessionNavigation::new();
+/// session.push(&SessionStream::Mip, b"not a MIP packet", 0, 1_000);
+/// let nav = session.finish().unwrap();
+/// assert!(nav.attitudes.is_empty() && nav.positions.is_empty());
+/// ```
+#[derive(Debug, Default)]
+pub struct SessionNavigation {
+    formats: BTreeMap<&'static str, &'static str>,
+    mip: MipRecords,
+    mip_attitudes: MipAttitudes,
+    sbp: SbpRecords,
+    sbp_positions: Vec<PositionFix>,
+    novatel: Vec<u8>,
+    nmea: Vec<u8>,
+    /// MIP GNSS and ROS 2 fixes, in message order.
+    positions: Vec<PositionFix>,
+    /// ROS 2 attitudes, in message order.
+    attitudes: Vec<AttitudeSample>,
+    messages: u64,
+}
+
+impl SessionNavigation {
+    /// An empty session.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Feeds one message of `stream` (raw bytes as recorded, at byte
+    /// `file_offset` of its file, received at `log_time_ns` ns since the
+    /// UNIX epoch). Streams that hold no navigation are ignored; messages
+    /// that do not parse are skipped.
+    pub fn push(
+        &mut self,
+        stream: &SessionStream,
+        data: &[u8],
+        file_offset: u64,
+        log_time_ns: u64,
+    ) {
+        self.messages += 1;
+        let host = i64::try_from(log_time_ns).ok();
+        match stream {
             SessionStream::Mip => {
-                if let Ok(packet) = MipPacket::parse(message.data, message.file_offset) {
-                    let out = mip.decode_packet(&packet, host);
-                    mip_attitudes.push(&packet, out.attitude);
+                if let Ok(packet) = MipPacket::parse(data, file_offset) {
+                    let out = self.mip.decode_packet(&packet, host);
+                    self.mip_attitudes.push(&packet, out.attitude);
                     if let Some(p) = out.position {
-                        nav.positions.push(p);
+                        self.positions.push(p);
                     }
-                    nav.formats.insert("imu", "mip");
+                    self.formats.insert("imu", "mip");
                 }
             }
             SessionStream::Sbp => {
-                if let Ok(frame) = SbpFrame::parse(message.data, message.file_offset)
+                if let Ok(frame) = SbpFrame::parse(data, file_offset)
                     && let Ok(Some(m)) = SbpNavMessage::decode(&frame)
                 {
-                    sbp.push(&m, host, &mut |fix| sbp_positions.push(fix));
-                    nav.formats.insert("gnss", "sbp");
+                    let positions = &mut self.sbp_positions;
+                    self.sbp.push(&m, host, &mut |fix| positions.push(fix));
+                    self.formats.insert("gnss", "sbp");
                 }
             }
-            SessionStream::Novatel => novatel.extend_from_slice(message.data),
-            SessionStream::Nmea => nmea.extend_from_slice(message.data),
+            SessionStream::Novatel => self.novatel.extend_from_slice(data),
+            SessionStream::Nmea => self.nmea.extend_from_slice(data),
             SessionStream::Ros2Imu => {
-                if let Ok(imu) = sensors::ros2::Ros2Imu::decode(message.data) {
-                    nav.attitudes.push(imu.to_attitude_sample(host));
-                    nav.formats.insert("imu", "ros2");
+                if let Ok(imu) = sensors::ros2::Ros2Imu::decode(data) {
+                    self.attitudes.push(imu.to_attitude_sample(host));
+                    self.formats.insert("imu", "ros2");
                 }
             }
             SessionStream::Ros2NavSatFix => {
-                if let Ok(fix) = sensors::ros2::Ros2NavSatFix::decode(message.data) {
-                    nav.positions
+                if let Ok(fix) = sensors::ros2::Ros2NavSatFix::decode(data) {
+                    self.positions
                         .push(fix.to_position_fix(host, sensors::ros2::DEFAULT_GBAS_QUALITY));
-                    nav.formats.insert("gnss", "ros2");
+                    self.formats.insert("gnss", "ros2");
                 }
             }
             _ => {}
         }
     }
-    sbp.finish(&mut |fix| sbp_positions.push(fix));
-    nav.positions.extend(sbp_positions);
-    nav.attitudes.extend(mip_attitudes.preferred());
-    if !novatel.is_empty() {
-        let n = sensors::novatel::read_navigation(&novatel)?;
-        nav.positions.extend(n.positions);
-        nav.attitudes.extend(n.attitudes);
-        nav.formats.insert("gnss", "novatel");
+
+    /// Messages fed so far (of every stream).
+    pub fn messages(&self) -> u64 {
+        self.messages
     }
-    if !nmea.is_empty() {
-        let n = sensors::nmea::read_navigation(&nmea)?;
-        nav.positions.extend(n.positions);
-        nav.formats.insert("gnss", "nmea");
+
+    /// The navigation of the messages so far: as [`finish`](Self::finish)
+    /// would give it, without the SBP epoch still open.
+    pub fn snapshot(&self) -> Result<Navigation> {
+        self.assemble(&self.sbp_positions, self.mip_attitudes.preferred_slice())
     }
-    nav.finish();
-    Ok(nav)
+
+    /// The navigation of the whole session.
+    pub fn finish(mut self) -> Result<Navigation> {
+        let positions = &mut self.sbp_positions;
+        self.sbp.finish(&mut |fix| positions.push(fix));
+        self.assemble(&self.sbp_positions, self.mip_attitudes.preferred_slice())
+    }
+
+    fn assemble(
+        &self,
+        sbp_positions: &[PositionFix],
+        mip: &[AttitudeSample],
+    ) -> Result<Navigation> {
+        let mut nav = Navigation {
+            formats: self.formats.clone(),
+            positions: self.positions.clone(),
+            attitudes: self.attitudes.clone(),
+            ..Navigation::default()
+        };
+        nav.positions.extend_from_slice(sbp_positions);
+        nav.attitudes.extend_from_slice(mip);
+        if !self.novatel.is_empty() {
+            let n = sensors::novatel::read_navigation(&self.novatel)?;
+            nav.positions.extend(n.positions);
+            nav.attitudes.extend(n.attitudes);
+            nav.formats.insert("gnss", "novatel");
+        }
+        if !self.nmea.is_empty() {
+            let n = sensors::nmea::read_navigation(&self.nmea)?;
+            nav.positions.extend(n.positions);
+            nav.formats.insert("gnss", "nmea");
+        }
+        nav.finish();
+        Ok(nav)
+    }
 }
 
 impl Navigation {
@@ -237,6 +326,14 @@ impl MipAttitudes {
             } else {
                 self.sensor.push(a);
             }
+        }
+    }
+
+    fn preferred_slice(&self) -> &[AttitudeSample] {
+        if self.filter.is_empty() {
+            &self.sensor
+        } else {
+            &self.filter
         }
     }
 

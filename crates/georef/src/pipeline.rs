@@ -10,6 +10,8 @@
 //! input length.
 
 use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use rayon::prelude::*;
 use vlp16::decoder::MAX_FIT_PACKETS;
@@ -21,7 +23,7 @@ use crate::las_output::{
     CloudOptions, CloudSummary, CloudWriter, PackedSlab, PointFields, RecordPacker,
 };
 use crate::time_sync::MappedPacketClock;
-use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
+use crate::velodyne_input::{InputOptions, PayloadKind, VelodynePayload, for_each_payload};
 
 /// Packets decoded per parallel task.
 pub const TASK_PACKETS: usize = 256;
@@ -45,6 +47,18 @@ pub trait PointStage: Sync {
         out: &mut PackedSlab,
         drops: &mut StageDrops,
     );
+}
+
+impl<T: PointStage + ?Sized> PointStage for &T {
+    fn process(
+        &self,
+        batch: &PointBatch,
+        packer: &RecordPacker,
+        out: &mut PackedSlab,
+        drops: &mut StageDrops,
+    ) {
+        (**self).process(batch, packer, out, drops)
+    }
 }
 
 /// What the pipeline did.
@@ -72,6 +86,7 @@ pub struct PipelineSummary {
 struct PacketOrigin {
     record_index: u64,
     offset: u64,
+    host_time_ns: Option<i64>,
     hour_base_s: f64,
 }
 
@@ -124,9 +139,342 @@ pub enum PacketClock {
     },
 }
 
+/// The pipeline's time base of each data packet, from its µs-past-the-hour
+/// counter: one per stream, fed every valid data packet in stream order (the
+/// hour advances at the counters' top-of-hour wraps). The pipeline keeps
+/// one; a live driver keeps its own on the same packets to know a packet's
+/// time before it hands it over.
+#[derive(Debug, Clone)]
+pub struct PacketTimer {
+    clock: PacketClock,
+    tracker: vlp16::clock::HourTracker,
+}
+
+impl PacketTimer {
+    /// A timer starting at `clock`.
+    pub fn new(clock: PacketClock) -> PacketTimer {
+        let tracker = vlp16::clock::HourTracker::new(match &clock {
+            PacketClock::Hour(first_hour_s) => *first_hour_s,
+            PacketClock::Mapped(_) | PacketClock::Received { .. } => 0.0,
+        });
+        PacketTimer { clock, tracker }
+    }
+
+    /// The base (seconds on the pipeline's scale) that the next data packet's
+    /// counter `counter_us` is added to; `host_time_ns` is its receive time
+    /// (needed in `receive` mode; the error names `record_index`/`offset`).
+    pub fn base_of(
+        &mut self,
+        counter_us: u32,
+        host_time_ns: Option<i64>,
+        record_index: u64,
+        offset: u64,
+    ) -> Result<f64> {
+        Ok(match &mut self.clock {
+            PacketClock::Hour(_) => self.tracker.hour_of(counter_us),
+            PacketClock::Mapped(m) => m.base_for(counter_us),
+            PacketClock::Received {
+                leap_seconds,
+                offset_s,
+            } => {
+                let host_ns = host_time_ns.ok_or_else(|| {
+                    Error::NoData(format!(
+                        "data packet at record {record_index} (byte {offset}) has no host receive time \
+                         (time.lidar = \"receive\" needs a pcap or MCAP capture)"
+                    ))
+                })?;
+                crate::time_sync::received_packet_base(
+                    host_ns,
+                    counter_us,
+                    *leap_seconds,
+                    *offset_s,
+                )
+            }
+        })
+    }
+}
+
+/// Data packets a [`PacketPipeline::push`] handed to the cloud writer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DecodedPackets {
+    /// How many.
+    pub packets: usize,
+    /// Points of theirs the stage kept.
+    pub points: u64,
+    /// Host receive time of the oldest of them, ns since the UNIX epoch, if known.
+    pub oldest_host_ns: Option<i64>,
+}
+
+/// The pipeline, fed one payload at a time: data packets are gathered and
+/// every [`CHUNK_PACKETS`] (plus the rotor fit's context) decoded in
+/// parallel tasks, handed to the stage, and the slabs written in order by a
+/// writer thread. The cloud does not depend on how the payloads arrive (one
+/// by one, from a file walk, live): chunk and task boundaries count packets.
+///
+/// ```
+/// use georef::las_output::CloudOptions;
+/// use georef::pipeline::{PacketClock, PacketPipeline, SensorFrame};
+/// use georef::velodyne_input::{PayloadKind, VelodynePayload};
+/// use vlp16::{Decoder, DecoderConfig, Model};
+/// let dir = std::env::temp_dir().join(format!("pipeline-doc-{}", std::process::id()));
+/// std::fs::create_dir_all(&dir).unwrap();
+/// let out = dir.join("one.las");
+/// let decoder = Decoder::new(Model::Vlp16, DecoderConfig::default());
+/// let mut pipeline = PacketPipeline::new(
+///     decoder, PacketClock::Hour(0.0), SensorFrame, CloudOptions::default(), &out,
+/// ).unwrap();
+/// let packet = vlp16::encode::DataPacketBuilder::new(Model::Vlp16, vlp16::ReturnMode::Strongest)
+///     .to_bytes();
+/// pipeline.push(&VelodynePayload {
+///     kind: PayloadKind::Data, bytes: &packet, host_time_ns: None, record_index: 0, offset: 0,
+/// }).unwrap();
+/// let summary = pipeline.finish(None).unwrap();
+/// assert_eq!(summary.counts.packets, 1);
+/// # std::fs::remove_dir_all(&dir).unwrap();
+/// ```
+pub struct PacketPipeline<S: PointStage> {
+    decoder: Decoder,
+    stage: S,
+    timer: PacketTimer,
+    context: usize,
+    packer: RecordPacker,
+    pending: PacketArena,
+    first_undecoded: usize,
+    summary: PipelineSummary,
+    sender: Option<crossbeam_channel::Sender<Vec<PackedSlab>>>,
+    recycle: crossbeam_channel::Receiver<PackedSlab>,
+    complete: Arc<AtomicBool>,
+    writer_thread: Option<std::thread::JoinHandle<Result<CloudSummary>>>,
+}
+
+impl<S: PointStage> PacketPipeline<S> {
+    /// Starts a pipeline writing its cloud to `output` (a temporary file
+    /// until [`finish`](Self::finish) renames it).
+    pub fn new(
+        decoder: Decoder,
+        clock: PacketClock,
+        stage: S,
+        cloud_options: CloudOptions,
+        output: &Path,
+    ) -> Result<Self> {
+        let context = decoder
+            .config()
+            .azimuth_fit_packets
+            .clamp(1, MAX_FIT_PACKETS)
+            / 2
+            + 1;
+        let packer = RecordPacker::new(&cloud_options);
+        let (sender, receiver) = crossbeam_channel::bounded::<Vec<PackedSlab>>(2);
+        // Written slabs go back to the tasks, their buffers reused (no page
+        // faults on fresh allocations).
+        let (recycle_sender, recycle) = crossbeam_channel::unbounded::<PackedSlab>();
+        // Set only when every packet was read and sent: a run that fails part
+        // way leaves no half cloud behind (the unfinished writer removes its
+        // partial file when dropped).
+        let complete = Arc::new(AtomicBool::new(false));
+        let mut writer = CloudWriter::create(output, cloud_options)?;
+        let writer_thread = {
+            let complete = Arc::clone(&complete);
+            std::thread::spawn(move || -> Result<CloudSummary> {
+                for slabs in receiver {
+                    for slab in slabs {
+                        writer.write_packed(&slab)?;
+                        if recycle_sender.len() < RECYCLED_SLABS {
+                            let _ = recycle_sender.send(slab);
+                        }
+                    }
+                }
+                if complete.load(Ordering::Acquire) {
+                    writer.finish()
+                } else {
+                    drop(writer);
+                    Err(Error::NoData(
+                        "the run stopped before the end of the input; no cloud written".into(),
+                    ))
+                }
+            })
+        };
+        Ok(PacketPipeline {
+            decoder,
+            stage,
+            timer: PacketTimer::new(clock),
+            context,
+            packer,
+            pending: PacketArena::default(),
+            first_undecoded: 0,
+            summary: PipelineSummary {
+                counts: DecodeCounts::default(),
+                stage_drops: [0; 4],
+                bad_packets: 0,
+                first_bad_packet: None,
+                time_span_s: None,
+                cloud: CloudSummary {
+                    points: 0,
+                    min: [f64::NAN; 3],
+                    max: [f64::NAN; 3],
+                },
+                container_error: None,
+            },
+            sender: Some(sender),
+            recycle,
+            complete,
+            writer_thread: Some(writer_thread),
+        })
+    }
+
+    /// The stage (e.g. to give a live stage a longer trajectory).
+    pub fn stage(&self) -> &S {
+        &self.stage
+    }
+
+    /// Counts so far (the cloud's are filled in by [`finish`](Self::finish)).
+    pub fn summary(&self) -> &PipelineSummary {
+        &self.summary
+    }
+
+    /// Feeds one payload (position packets are ignored; a corrupt data
+    /// packet is counted and skipped). Returns the packets this call
+    /// decoded and handed to the writer, when a chunk was complete.
+    pub fn push(&mut self, payload: &VelodynePayload<'_>) -> Result<Option<DecodedPackets>> {
+        if payload.kind != PayloadKind::Data {
+            return Ok(None);
+        }
+        let packet = match DataPacket::from_bytes(payload.bytes) {
+            Ok(p) => p,
+            Err(e) => {
+                self.summary.bad_packets += 1;
+                self.summary.first_bad_packet.get_or_insert((
+                    payload.record_index,
+                    payload.offset,
+                    e.to_string(),
+                ));
+                return Ok(None);
+            }
+        };
+        let hour_base_s = self.timer.base_of(
+            packet.timestamp_us(),
+            payload.host_time_ns,
+            payload.record_index,
+            payload.offset,
+        )?;
+        self.pending.push(
+            payload.bytes,
+            PacketOrigin {
+                record_index: payload.record_index,
+                offset: payload.offset,
+                host_time_ns: payload.host_time_ns,
+                hour_base_s,
+            },
+        );
+        let context = self.context;
+        if self.pending.len() < self.first_undecoded + CHUNK_PACKETS + context {
+            return Ok(None);
+        }
+        let end = self.pending.len() - context;
+        let decoded = self.decode_until(end)?;
+        let keep_from = end - context.min(end);
+        self.pending.drop_front(keep_from);
+        self.first_undecoded = end - keep_from;
+        Ok(decoded)
+    }
+
+    fn decode_until(&mut self, end: usize) -> Result<Option<DecodedPackets>> {
+        let start = self.first_undecoded;
+        if start >= end {
+            return Ok(None);
+        }
+        let sender = self
+            .sender
+            .as_ref()
+            .ok_or_else(|| Error::NoData("the cloud writer stopped early".into()))?;
+        let points = decode_range(
+            &self.decoder,
+            &self.stage,
+            &self.packer,
+            &self.recycle,
+            &self.pending,
+            start,
+            end,
+            &mut self.summary,
+            sender,
+        )?;
+        Ok(Some(DecodedPackets {
+            packets: end - start,
+            points,
+            oldest_host_ns: self.pending.origins[start].host_time_ns,
+        }))
+    }
+
+    /// Decodes what is left, finishes the cloud (renamed into place) and
+    /// returns what the pipeline did; `container_error` is the input's
+    /// damage at its end, if any, for the summary.
+    pub fn finish(mut self, container_error: Option<String>) -> Result<PipelineSummary> {
+        let end = self.pending.len();
+        if let Err(e) = self.decode_until(end) {
+            return Err(self.fail(e));
+        }
+        self.complete.store(true, Ordering::Release);
+        self.sender = None;
+        let written = self.join_writer()?;
+        let mut summary = std::mem::replace(
+            &mut self.summary,
+            PipelineSummary {
+                counts: DecodeCounts::default(),
+                stage_drops: [0; 4],
+                bad_packets: 0,
+                first_bad_packet: None,
+                time_span_s: None,
+                cloud: CloudSummary {
+                    points: 0,
+                    min: [f64::NAN; 3],
+                    max: [f64::NAN; 3],
+                },
+                container_error: None,
+            },
+        );
+        summary.cloud = written?;
+        summary.container_error = container_error;
+        Ok(summary)
+    }
+
+    /// Stops without a cloud (the partial file is removed) after the
+    /// feeding side's error `e`, and returns the error to report: the
+    /// writer's own (a coordinate out of range, I/O) when it had one — it
+    /// is why a send failed, if one did — else `e`.
+    pub fn fail(mut self, e: Error) -> Error {
+        self.sender = None;
+        match self.join_writer() {
+            Ok(Err(writer_error)) if !matches!(writer_error, Error::NoData(_)) => writer_error,
+            Err(panicked) => panicked,
+            _ => e,
+        }
+    }
+
+    fn join_writer(&mut self) -> Result<Result<CloudSummary>> {
+        match self.writer_thread.take() {
+            Some(t) => t
+                .join()
+                .map_err(|_| Error::NoData("the cloud writer thread panicked".into())),
+            None => Err(Error::NoData("the cloud writer already stopped".into())),
+        }
+    }
+}
+
+impl<S: PointStage> Drop for PacketPipeline<S> {
+    fn drop(&mut self) {
+        // Unfinished: the writer sees the channel close without `complete`
+        // and removes its partial file.
+        self.sender = None;
+        if let Some(t) = self.writer_thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
 /// Runs the pipeline over the data packets of `bytes` into a cloud at
-/// `output`, timing packets by `clock`. `progress` is told the byte offset
-/// reached after each chunk.
+/// `output`, timing packets by `clock`: [`PacketPipeline::push`] for every
+/// payload of the walk, then [`PacketPipeline::finish`]. `progress` is told
+/// the byte offset reached after each chunk.
 #[allow(clippy::too_many_arguments)]
 pub fn run(
     bytes: &[u8],
@@ -138,167 +486,21 @@ pub fn run(
     output: &Path,
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<PipelineSummary> {
-    let context = decoder
-        .config()
-        .azimuth_fit_packets
-        .clamp(1, MAX_FIT_PACKETS)
-        / 2
-        + 1;
-    let mut summary = PipelineSummary {
-        counts: DecodeCounts::default(),
-        stage_drops: [0; 4],
-        bad_packets: 0,
-        first_bad_packet: None,
-        time_span_s: None,
-        cloud: CloudSummary {
-            points: 0,
-            min: [f64::NAN; 3],
-            max: [f64::NAN; 3],
-        },
-        container_error: None,
-    };
-    let packer = RecordPacker::new(&cloud_options);
-    let (sender, receiver) = crossbeam_channel::bounded::<Vec<PackedSlab>>(2);
-    // Written slabs go back to the tasks, their buffers reused (no page
-    // faults on fresh allocations).
-    let (recycle_sender, recycle) = crossbeam_channel::unbounded::<PackedSlab>();
-    // Set only when every packet was read and sent: a run that fails part
-    // way leaves no half cloud behind (the unfinished writer removes its
-    // partial file when dropped).
-    let complete = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let writer_thread = {
-        let mut writer = CloudWriter::create(output, cloud_options)?;
-        let complete = std::sync::Arc::clone(&complete);
-        std::thread::spawn(move || -> Result<CloudSummary> {
-            for slabs in receiver {
-                for slab in slabs {
-                    writer.write_packed(&slab)?;
-                    if recycle_sender.len() < RECYCLED_SLABS {
-                        let _ = recycle_sender.send(slab);
-                    }
-                }
-            }
-            if complete.load(std::sync::atomic::Ordering::Acquire) {
-                writer.finish()
-            } else {
-                drop(writer);
-                Err(Error::NoData(
-                    "the run stopped before the end of the input; no cloud written".into(),
-                ))
-            }
-        })
-    };
-    let outcome = (|| -> Result<Option<String>> {
-        let mut clock = clock;
-        let mut tracker = vlp16::clock::HourTracker::new(match &clock {
-            PacketClock::Hour(first_hour_s) => *first_hour_s,
-            PacketClock::Mapped(_) | PacketClock::Received { .. } => 0.0,
-        });
-        let mut pending = PacketArena::default();
-        let mut first_undecoded = 0usize;
-        let walk = for_each_payload(bytes, input, |payload| {
-            if payload.kind != PayloadKind::Data {
-                return Ok(());
-            }
-            let packet = match DataPacket::from_bytes(payload.bytes) {
-                Ok(p) => p,
-                Err(e) => {
-                    summary.bad_packets += 1;
-                    summary.first_bad_packet.get_or_insert((
-                        payload.record_index,
-                        payload.offset,
-                        e.to_string(),
-                    ));
-                    return Ok(());
-                }
-            };
-            let hour_base_s = match &mut clock {
-                PacketClock::Hour(_) => tracker.hour_of(packet.timestamp_us()),
-                PacketClock::Mapped(m) => m.base_for(packet.timestamp_us()),
-                PacketClock::Received {
-                    leap_seconds,
-                    offset_s,
-                } => {
-                    let host_ns = payload.host_time_ns.ok_or_else(|| {
-                        Error::NoData(format!(
-                            "data packet at record {} (byte {}) has no host receive time \
-                             (time.lidar = \"receive\" needs a pcap or MCAP capture)",
-                            payload.record_index, payload.offset
-                        ))
-                    })?;
-                    crate::time_sync::received_packet_base(
-                        host_ns,
-                        packet.timestamp_us(),
-                        *leap_seconds,
-                        *offset_s,
-                    )
-                }
-            };
-            pending.push(
-                payload.bytes,
-                PacketOrigin {
-                    record_index: payload.record_index,
-                    offset: payload.offset,
-                    hour_base_s,
-                },
-            );
-            if pending.len() >= first_undecoded + CHUNK_PACKETS + context {
-                let end = pending.len() - context;
-                decode_range(
-                    decoder,
-                    stage,
-                    &packer,
-                    &recycle,
-                    &pending,
-                    first_undecoded,
-                    end,
-                    &mut summary,
-                    &sender,
-                )?;
-                let keep_from = end - context.min(end);
-                pending.drop_front(keep_from);
-                first_undecoded = end - keep_from;
-                progress(payload.offset);
-            }
-            Ok(())
-        })?;
-        let end = pending.len();
-        decode_range(
-            decoder,
-            stage,
-            &packer,
-            &recycle,
-            &pending,
-            first_undecoded,
-            end,
-            &mut summary,
-            &sender,
-        )?;
-        progress(bytes.len() as u64);
-        Ok(walk.container_error)
-    })();
-    if outcome.is_ok() {
-        complete.store(true, std::sync::atomic::Ordering::Release);
+    let mut pipeline = PacketPipeline::new(decoder.clone(), clock, stage, cloud_options, output)?;
+    let walk = for_each_payload(bytes, input, |payload| {
+        if pipeline.push(&payload)?.is_some() {
+            progress(payload.offset);
+        }
+        Ok(())
+    });
+    match walk {
+        Ok(walk) => {
+            let summary = pipeline.finish(walk.container_error)?;
+            progress(bytes.len() as u64);
+            Ok(summary)
+        }
+        Err(e) => Err(pipeline.fail(e)),
     }
-    drop(sender);
-    let written = writer_thread
-        .join()
-        .map_err(|_| Error::NoData("the cloud writer thread panicked".into()))?;
-    // The writer's own error (a coordinate out of range, I/O) first: it is
-    // why a send failed, if one did; then the reading side's.
-    let container_error = match (written, outcome) {
-        (Err(e), Ok(_)) => return Err(e),
-        (Err(writer_error), Err(_)) if !matches!(writer_error, Error::NoData(_)) => {
-            return Err(writer_error);
-        }
-        (_, Err(e)) => return Err(e),
-        (Ok(cloud), Ok(container_error)) => {
-            summary.cloud = cloud;
-            container_error
-        }
-    };
-    summary.container_error = container_error;
-    Ok(summary)
 }
 
 /// Decodes `pending[start..end]` in parallel tasks and sends the slabs, in
@@ -314,9 +516,9 @@ fn decode_range(
     end: usize,
     summary: &mut PipelineSummary,
     sender: &crossbeam_channel::Sender<Vec<PackedSlab>>,
-) -> Result<()> {
+) -> Result<u64> {
     if start >= end {
-        return Ok(());
+        return Ok(0);
     }
     let views = pending.views();
     let origins = &pending.origins;
@@ -369,7 +571,9 @@ fn decode_range(
         })
         .collect();
     let mut slabs = Vec::with_capacity(results.len());
+    let mut points = 0u64;
     for r in results {
+        points += r.points.len() as u64;
         summary.counts.merge(&r.counts);
         summary.bad_packets += r.bad;
         for (total, d) in summary.stage_drops.iter_mut().zip(r.drops) {
@@ -388,7 +592,7 @@ fn decode_range(
     sender
         .send(slabs)
         .map_err(|_| Error::NoData("the cloud writer stopped early".into()))?;
-    Ok(())
+    Ok(points)
 }
 
 std::thread_local! {

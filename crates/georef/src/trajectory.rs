@@ -416,7 +416,7 @@ pub struct TrackStats {
 
 /// One attitude interval, precomputed for SLERP:
 /// `q(t) = q0 · (cos(s·h), sin(s·h)·axis)` with `s = (t − t0)/(t1 − t0)`.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct AttitudeInterval {
     q0: Quaternion<f64>,
     /// Unit rotation axis of q0⁻¹·q1 (shortest arc) in the body frame, or
@@ -451,7 +451,7 @@ enum IntervalStatus {
 }
 
 /// One position interval: `p(s) = a + s·(b + s·(c + s·d))`.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct PositionInterval {
     a: Vector3<f64>,
     b: Vector3<f64>,
@@ -827,6 +827,42 @@ impl PoseTrack {
     /// attitude sample and the last fix.
     pub fn end_s(&self) -> f64 {
         self.end_s
+    }
+
+    /// Whether this track gives every pose `earlier` gives, bit for bit:
+    /// the same start, and `earlier`'s attitude and position intervals
+    /// (times, coefficients, gap and fix status) as its own first ones. A
+    /// track built from more samples of the same streams extends the one
+    /// built from fewer unless a stream's gap limit moved (it follows the
+    /// median interval) or a sample arrived inside the earlier span.
+    pub fn extends(&self, earlier: &PoseTrack) -> bool {
+        self.start_s == earlier.start_s
+            && self.end_s >= earlier.end_s
+            && self.attitude_times.starts_with(&earlier.attitude_times)
+            && self.attitude.starts_with(&earlier.attitude)
+            && self.position_times.starts_with(&earlier.position_times)
+            && self.position.starts_with(&earlier.position)
+    }
+
+    /// Whether some instant in [`a_s`, `b_s`] (GPS seconds) may have a
+    /// pose: it is inside the track and overlaps a usable attitude interval
+    /// and a usable position interval (conservative: the two need not
+    /// overlap each other).
+    pub fn has_pose_between(&self, a_s: f64, b_s: f64) -> bool {
+        let (a, b) = (a_s.max(self.start_s), b_s.min(self.end_s));
+        if a.is_nan() || b.is_nan() || a > b {
+            return false;
+        }
+        let overlapping = |times: &[f64], usable: &dyn Fn(usize) -> bool| {
+            let first = times.partition_point(|&t| t <= a).saturating_sub(1);
+            (first..times.len().saturating_sub(1))
+                .take_while(|&i| times[i] <= b)
+                .any(usable)
+        };
+        overlapping(&self.attitude_times, &|i| self.attitude[i].usable)
+            && overlapping(&self.position_times, &|i| {
+                self.position[i].status == IntervalStatus::Usable
+            })
     }
 
     /// What went into the track and what was left out.
