@@ -392,3 +392,69 @@ fn a_killed_recorder_leaves_a_readable_file() {
         recovered.values().map(Vec::len).sum::<usize>()
     );
 }
+
+#[test]
+fn live_georef_at_real_rate_equals_convert_on_the_recorded_session() {
+    let g = live_georef_equals_convert("1", 3.0);
+    // Written as it went: the trajectory grew several times while recording.
+    assert!(g["trajectory_rebuilds"].as_u64().unwrap_or(0) >= 3, "{g}");
+}
+
+#[test]
+fn live_georef_dual_return_at_4x_equals_convert() {
+    live_georef_equals_convert("4", 3.0);
+}
+
+/// `record --georef` while a dual-return session is replayed at `speed`:
+/// the live cloud equals `convert --session` on the recorded file, point by
+/// point (same order, same coordinates and attributes), and byte for byte.
+fn live_georef_equals_convert(speed: &str, duration_s: f64) -> serde_json::Value {
+    let dir = temp_dir();
+    let (session, rig) = simulate(dir.path(), true, duration_s);
+    let output = dir.path().join("rec.mcap");
+    let live = dir.path().join("live.laz");
+    let r = record_replay(
+        &session,
+        &rig,
+        &output,
+        speed,
+        &["--georef", live.to_str().expect("path")],
+        Ending::Terminate,
+    );
+    let original = read_streams(&[session]);
+    check_summary(&r, original["/lidar/velodyne/data"].len());
+    let g = &r.summary["georef"];
+    eprintln!(
+        "live georef: {} points, latency mean {} s max {} s, {} rebuilds",
+        g["points_out"], g["latency_s"]["mean"], g["latency_s"]["max"], g["trajectory_rebuilds"]
+    );
+    assert_eq!(g["equals_convert"], true, "{g}");
+    assert!(g["error"].is_null(), "{g}");
+
+    let later = dir.path().join("later.laz");
+    let converted = json_stdout(&run(&[
+        "convert",
+        "--rig",
+        rig.to_str().expect("path"),
+        "--session",
+        output.to_str().expect("path"),
+        "-o",
+        later.to_str().expect("path"),
+        "--json",
+    ]));
+    assert_eq!(g["points_out"], converted["points_out"]);
+    assert_eq!(g["dropped"], converted["dropped"]);
+    let (live_header, live_points) = crate::support::read_cloud(&live);
+    let (header, points) = crate::support::read_cloud(&later);
+    assert!(points.len() > 100_000, "{} points", points.len());
+    assert_eq!(live_points.len(), points.len());
+    for (i, (a, b)) in live_points.iter().zip(&points).enumerate() {
+        assert!(a == b, "point {i}: live {a:?}, convert {b:?}");
+    }
+    assert_eq!(live_header.bounds(), header.bounds());
+    assert!(
+        std::fs::read(&live).expect("live") == std::fs::read(&later).expect("later"),
+        "the two files differ"
+    );
+    g.clone()
+}

@@ -74,6 +74,195 @@ pub struct RecordArgs {
     /// No status lines (the summary is still printed).
     #[arg(long)]
     pub quiet: bool,
+    /// Georeference live into this cloud (.las or .laz): the cloud
+    /// `convert --rig RIG --session S.mcap -o OUT` (default options) writes
+    /// later on the recorded session. Needs `gps` (or `receive`) clocks.
+    #[arg(long, value_name = "OUT.laz")]
+    pub georef: Option<PathBuf>,
+    /// Messages the queue between the writer and the live georeferencer
+    /// holds; when it is full the live cloud is abandoned (the recording
+    /// goes on, never waiting for it).
+    #[arg(long, default_value_t = 65_536)]
+    pub georef_queue: usize,
+}
+
+/// What the writer hands the live georeferencer.
+type GeorefFeed = crossbeam_channel::Sender<ReceivedMessage>;
+
+/// The live georeferencer's thread and what it shares with the writer.
+struct LiveGeoref {
+    feed: Option<GeorefFeed>,
+    /// Set when the queue was full: the thread drops its cloud.
+    abandoned: Arc<AtomicBool>,
+    /// The message (index in the recording) at which it fell behind.
+    fell_behind_at: Option<u64>,
+    progress: Arc<std::sync::Mutex<(georef::live::LiveProgress, Option<String>)>>,
+    thread: std::thread::JoinHandle<std::result::Result<georef::live::LiveSummary, String>>,
+    output: PathBuf,
+}
+
+impl LiveGeoref {
+    fn start(args: &RecordArgs, rig: &Rig, output: &Path) -> Result<LiveGeoref> {
+        let calibration = match rig.calibration_path(&args.rig) {
+            Some(path) => {
+                let text = std::fs::read_to_string(&path)
+                    .with_context(|| format!("cannot read {}", path.display()))?;
+                Some(
+                    vlp16::Calibration::from_file_text(&text)
+                        .with_context(|| format!("{}", path.display()))?,
+                )
+            }
+            None => None,
+        };
+        // convert's default options (its command-line defaults).
+        let options = georef::live::LiveOptions {
+            convert: georef::convert::ConvertOptions {
+                calibration,
+                position: georef::trajectory::PositionInterp::CubicHermite,
+                ..georef::convert::ConvertOptions::default()
+            },
+            ..georef::live::LiveOptions::default()
+        };
+        let mut live = georef::live::LiveGeoreferencer::new(
+            rig.clone(),
+            options,
+            output,
+            Box::new(|| i64::try_from(sensors::live::host_now_ns()).unwrap_or(i64::MAX)),
+        )
+        .with_context(|| format!("--georef {}", output.display()))?;
+        let (feed, queue) =
+            crossbeam_channel::bounded::<ReceivedMessage>(args.georef_queue.max(16));
+        let abandoned = Arc::new(AtomicBool::new(false));
+        let progress = Arc::new(std::sync::Mutex::new((live.progress(), None)));
+        let thread = {
+            let abandoned = Arc::clone(&abandoned);
+            let progress = Arc::clone(&progress);
+            std::thread::Builder::new()
+                .name("georef".into())
+                .spawn(move || {
+                    let mut failed: Option<String> = None;
+                    for (i, m) in queue.iter().enumerate() {
+                        if failed.is_some() {
+                            continue; // keep draining: the writer never waits
+                        }
+                        if let Err(e) = live.push(&m.stream, &m.data, m.host_receive_ns) {
+                            failed = Some(e.to_string());
+                        }
+                        if (i % 64 == 0 || failed.is_some())
+                            && let Ok(mut p) = progress.lock()
+                        {
+                            *p = (live.progress(), failed.clone());
+                        }
+                    }
+                    if let Some(e) = failed {
+                        return Err(e);
+                    }
+                    if abandoned.load(Ordering::Acquire) {
+                        return Err("the live georeferencer fell behind the recording (its \
+                                    queue was full); no live cloud: run convert on the session"
+                            .into());
+                    }
+                    live.finish().map_err(|e| e.to_string())
+                })
+                .context("cannot start the georef thread")?
+        };
+        Ok(LiveGeoref {
+            feed: Some(feed),
+            abandoned,
+            fell_behind_at: None,
+            progress,
+            thread,
+            output: output.to_owned(),
+        })
+    }
+
+    /// Hands a written message on, never waiting; a full queue abandons the live cloud.
+    fn feed(&mut self, message: ReceivedMessage, index: u64) {
+        let Some(feed) = &self.feed else {
+            return;
+        };
+        match feed.try_send(message) {
+            Ok(()) => {}
+            Err(crossbeam_channel::TrySendError::Full(_)) => {
+                self.abandoned.store(true, Ordering::Release);
+                self.fell_behind_at = Some(index);
+                self.feed = None;
+            }
+            Err(crossbeam_channel::TrySendError::Disconnected(_)) => self.feed = None,
+        }
+    }
+
+    fn status(&self) -> Value {
+        let (p, failed) = self.progress.lock().map(|g| g.clone()).unwrap_or_default();
+        json!({
+            "running": p.running,
+            "points_written": p.points_written,
+            "packets_written": p.packets_written,
+            "packets_held": p.packets_held,
+            "latency_s": p.last_latency_s,
+            "queued": self.feed.as_ref().map(|f| f.len()),
+            "fell_behind_at_message": self.fell_behind_at,
+            "error": failed,
+        })
+    }
+
+    fn finish(mut self) -> (Value, Option<String>) {
+        self.feed = None;
+        let fell_behind_at = self.fell_behind_at;
+        let result = self
+            .thread
+            .join()
+            .unwrap_or_else(|_| Err("the georef thread panicked".into()));
+        match result {
+            Ok(s) => {
+                let c = &s.convert;
+                let warning = (!s.divergences.is_empty()).then(|| {
+                    format!(
+                        "the live cloud {} may differ from convert on the session: {}",
+                        self.output.display(),
+                        s.divergences.join("; ")
+                    )
+                });
+                (
+                    json!({
+                        "output": self.output,
+                        "points_in": c.counts.points,
+                        "points_out": c.cloud.points,
+                        "packets": c.counts.packets,
+                        "dropped": {
+                            "zero_distance": c.counts.zero_distance,
+                            "range": c.counts.out_of_range,
+                            "no_pose_outside_trajectory": c.no_pose_outside,
+                            "no_pose_gap": c.no_pose_gap,
+                            "no_pose_fix": c.no_pose_fix,
+                            "bad_packets": c.bad_packets,
+                        },
+                        "crs": c.crs,
+                        "lidar_hour_start_unix_s": c.hour_start_unix,
+                        "trajectory_gps_s": [c.trajectory_span_s.0, c.trajectory_span_s.1],
+                        "equals_convert": s.divergences.is_empty(),
+                        "divergences": s.divergences,
+                        "trajectory_rebuilds": s.rebuilds,
+                        "released_uncovered_packets": s.released_uncovered,
+                        "latency_s": {
+                            "mean": s.progress.mean_latency_s,
+                            "max": s.progress.max_latency_s,
+                        },
+                        "fell_behind_at_message": fell_behind_at,
+                    }),
+                    warning,
+                )
+            }
+            Err(e) => (
+                json!({
+                    "output": self.output,
+                    "error": e,
+                    "fell_behind_at_message": fell_behind_at,
+                }),
+                Some(format!("--georef {}: {e}", self.output.display())),
+            ),
+        }
+    }
 }
 
 /// `HOST:PORT`, or a bare `PORT` on `default_ip` (0.0.0.0 when none).
@@ -355,6 +544,18 @@ pub fn run(args: RecordArgs) -> Result<()> {
         finished: Vec::new(),
     };
     let mut current = Some(files.open()?);
+    let mut live = match &args.georef {
+        Some(out) => {
+            if files.rotating {
+                bail!(
+                    "--georef with --rotate-size/--rotate-duration: the live cloud would cover \
+                     several files, convert reads one; record without rotation"
+                );
+            }
+            Some(LiveGeoref::start(&args, &rig, out)?)
+        }
+        None => None,
+    };
 
     let (sender, receiver) = crossbeam_channel::bounded::<ReceivedMessage>(args.queue.max(16));
     let mut running: Vec<RunningSource> = Vec::new();
@@ -397,6 +598,7 @@ pub fn run(args: RecordArgs) -> Result<()> {
     let mut file_bytes_written_before = 0u64;
     let terminal = std::io::stderr().is_terminal();
     let mut stopping = false;
+    let mut total_messages = 0u64;
 
     loop {
         if !stopping
@@ -439,6 +641,10 @@ pub fn run(args: RecordArgs) -> Result<()> {
                 }
                 _ => {}
             }
+            if let Some(live) = live.as_mut() {
+                live.feed(m, total_messages);
+            }
+            total_messages += 1;
         }
         // Rotation: between two messages, so each message is in exactly one file.
         if let Some(file) = current.as_ref() {
@@ -469,6 +675,13 @@ pub fn run(args: RecordArgs) -> Result<()> {
                 start.elapsed().as_secs_f64(),
                 size + file_bytes_written_before,
             );
+            let status = match (status, live.as_ref()) {
+                (mut s, Some(l)) => {
+                    s["georef"] = l.status();
+                    s
+                }
+                (s, None) => s,
+            };
             for c in counts.values_mut() {
                 c.window_messages = 0;
             }
@@ -496,6 +709,13 @@ pub fn run(args: RecordArgs) -> Result<()> {
     if let Some(file) = current.take() {
         files.close(file)?;
     }
+    let (georef_report, georef_warning) = match live.take() {
+        Some(l) => {
+            let (report, warning) = l.finish();
+            (Some(report), warning)
+        }
+        None => (None, None),
+    };
     let wall = start.elapsed().as_secs_f64();
     let cpu = match (cpu_start, cpu_seconds()) {
         (Some(a), Some(b)) => Some(b - a),
@@ -534,11 +754,15 @@ pub fn run(args: RecordArgs) -> Result<()> {
         }))).collect::<serde_json::Map<_, _>>(),
         "gnss_fix": fix.map(FixQuality::name),
         "source_errors": source_errors,
+        "georef": georef_report,
     });
     if args.json {
         println!("{summary}");
     } else {
         print_summary(&summary);
+    }
+    if let Some(w) = &georef_warning {
+        eprintln!("warning: {w}");
     }
     if !source_errors.is_empty() {
         bail!("a source failed: {}", source_errors.join("; "));
@@ -595,6 +819,23 @@ fn status_json(
 
 fn status_line(s: &Value) -> String {
     let rate = |k: &str| s["rates_hz"][k].as_f64().unwrap_or(0.0);
+    let g = &s["georef"];
+    let georef = if g.is_null() {
+        String::new()
+    } else if let Some(e) = g["error"].as_str() {
+        format!("  georef failed: {e}")
+    } else if !g["fell_behind_at_message"].is_null() {
+        "  georef fell behind".to_owned()
+    } else {
+        format!(
+            "  georef {:.2} M points, {} held, latency {}",
+            g["points_written"].as_f64().unwrap_or(0.0) / 1e6,
+            g["packets_held"],
+            g["latency_s"]
+                .as_f64()
+                .map_or("-".to_owned(), |l| format!("{l:.2} s"))
+        )
+    };
     format!(
         "{:>7.1} s  lidar {:>6.0}/s  pos {:>3.0}/s  rpm {}  imu {:>4.0}/s  gnss {:>3.0}/s fix {}  lost {}  overflows {}  {:.1} MB",
         s["elapsed_s"].as_f64().unwrap_or(0.0),
@@ -609,7 +850,7 @@ fn status_line(s: &Value) -> String {
         s["velodyne_lost_packets"],
         s["queue_overflows"],
         s["file_bytes"].as_f64().unwrap_or(0.0) / 1e6,
-    )
+    ) + &georef
 }
 
 fn print_summary(s: &Value) {
@@ -649,6 +890,25 @@ fn print_summary(s: &Value) {
                 "  source {k}: {} messages, {} wrong-size datagrams, {} bad checksums, {} bytes skipped",
                 v["messages"], v["wrong_size_datagrams"], v["bad_checksums"], v["skipped_bytes"]
             );
+        }
+    }
+    let g = &s["georef"];
+    if !g.is_null() {
+        match g["error"].as_str() {
+            Some(e) => println!("  georef: no live cloud: {e}"),
+            None => println!(
+                "  georef: {} points → {} ({}), latency mean {} max {}, equals convert: {}",
+                g["points_out"],
+                g["output"].as_str().unwrap_or(""),
+                g["crs"].as_str().unwrap_or(""),
+                g["latency_s"]["mean"]
+                    .as_f64()
+                    .map_or("-".to_owned(), |l| format!("{l:.2} s")),
+                g["latency_s"]["max"]
+                    .as_f64()
+                    .map_or("-".to_owned(), |l| format!("{l:.2} s")),
+                g["equals_convert"]
+            ),
         }
     }
     if let Some(files) = s["files"].as_array() {
