@@ -704,3 +704,120 @@ impl PointStage for SensorFrame {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sensors::pcap::{LinkType, PcapWriter, TimestampResolution, udp_ipv4_ethernet_frame};
+    use vlp16::encode::{Echo, Rotor, encode_rotation};
+    use vlp16::{DecoderConfig, Model, ReturnMode};
+
+    #[test]
+    fn payloads_pushed_one_at_a_time_make_the_cloud_run_makes() {
+        // 3.5 chunks of packets, a corrupt one in the middle.
+        let cal = vlp16::Calibration::builtin(Model::Vlp16);
+        let rotor = Rotor {
+            azimuth_at_zero_deg: 0.0,
+            rpm: 600.0,
+        };
+        let mut packets = encode_rotation(
+            Model::Vlp16,
+            &cal,
+            ReturnMode::Dual,
+            rotor,
+            0.0,
+            CHUNK_PACKETS * 7 / 2,
+            |f| {
+                [
+                    Some(Echo {
+                        range_m: 10.0 + f.rotor_azimuth_deg / 36.0,
+                        reflectivity: 50,
+                    }),
+                    None,
+                ]
+            },
+        );
+        packets[1500][100] = 0; // a broken block flag
+        let mut pcap = PcapWriter::new(
+            Vec::new(),
+            TimestampResolution::Microsecond,
+            LinkType::ETHERNET,
+        )
+        .unwrap();
+        let src = "192.168.1.201:2368".parse().unwrap();
+        let dst = "192.168.1.100:2368".parse().unwrap();
+        for (i, p) in packets.iter().enumerate() {
+            let frame = udp_ipv4_ethernet_frame(src, dst, None, p).unwrap();
+            pcap.write_frame(1_000_000 * i as i64, &frame).unwrap();
+        }
+        let bytes = pcap.into_inner();
+        let dir = std::env::temp_dir().join(format!("pipeline-push-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let decoder = Decoder::new(Model::Vlp16, DecoderConfig::default());
+        let whole = dir.join("run.las");
+        let a = run(
+            &bytes,
+            InputOptions::default(),
+            &decoder,
+            PacketClock::Hour(0.0),
+            &SensorFrame,
+            CloudOptions::default(),
+            &whole,
+            &|_| {},
+        )
+        .unwrap();
+        let pushed = dir.join("push.las");
+        let mut pipeline = PacketPipeline::new(
+            decoder.clone(),
+            PacketClock::Hour(0.0),
+            SensorFrame,
+            CloudOptions::default(),
+            &pushed,
+        )
+        .unwrap();
+        let mut decoded = 0;
+        for (i, p) in packets.iter().enumerate() {
+            let payload = VelodynePayload {
+                kind: PayloadKind::Data,
+                bytes: p,
+                host_time_ns: Some(i as i64),
+                record_index: i as u64,
+                offset: 0,
+            };
+            if let Some(d) = pipeline.push(&payload).unwrap() {
+                assert_eq!(d.packets, CHUNK_PACKETS);
+                decoded += d.packets;
+            }
+        }
+        assert_eq!(decoded, 3 * CHUNK_PACKETS);
+        let b = pipeline.finish(None).unwrap();
+        assert_eq!(a.counts, b.counts);
+        assert_eq!(a.cloud, b.cloud);
+        assert_eq!(a.bad_packets, 1);
+        assert_eq!(b.bad_packets, 1);
+        assert!(a.cloud.points > 500_000, "{} points", a.cloud.points);
+        assert!(std::fs::read(&whole).unwrap() == std::fs::read(&pushed).unwrap());
+        // Dropped unfinished: no cloud left behind.
+        let dropped = dir.join("dropped.las");
+        let mut pipeline = PacketPipeline::new(
+            decoder,
+            PacketClock::Hour(0.0),
+            SensorFrame,
+            CloudOptions::default(),
+            &dropped,
+        )
+        .unwrap();
+        pipeline
+            .push(&VelodynePayload {
+                kind: PayloadKind::Data,
+                bytes: &packets[0],
+                host_time_ns: None,
+                record_index: 0,
+                offset: 0,
+            })
+            .unwrap();
+        drop(pipeline);
+        assert!(!dropped.exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
