@@ -11,6 +11,7 @@ pub mod heading_calibration;
 pub mod ibeo_cloud;
 pub mod ibeo_input;
 pub mod las_output;
+pub mod live;
 pub mod navigation;
 pub mod pipeline;
 pub mod rig;
