@@ -2,47 +2,28 @@
 //! (simulated, with the truth of which returns are ghosts) are flagged and
 //! the true points kept; the summary counts what each filter took.
 
-use std::collections::HashMap;
 use std::path::Path;
 
-use simulate::TruthPoint;
+use simulate::{TruthIndex, TruthPoint};
 
 use crate::support::{fixture, json_stdout, read_cloud, run, temp_dir};
-
-/// Ghost flags of the true firings by (ring, 10 µs bin): (time, ghost).
-fn truth_ghosts(dir: &Path) -> HashMap<(u16, i64), Vec<(f64, bool)>> {
-    let truth = TruthPoint::read_all(&std::fs::read(dir.join("truth_points.bin")).unwrap());
-    let rings = vlp16::Calibration::builtin(vlp16::Model::Vlp16).rings;
-    let mut by_firing: HashMap<(u16, i64), Vec<(f64, bool)>> = HashMap::new();
-    for t in &truth {
-        by_firing
-            .entry((
-                rings[usize::from(t.laser)],
-                (t.time_gps_s * 1e5).floor() as i64,
-            ))
-            .or_default()
-            .push((t.time_gps_s, t.ghost));
-    }
-    by_firing
-}
 
 /// Counts of (true ghosts, ghosts flagged, true points, true points flagged)
 /// of a cloud classified by `filter --classify` (flag = class 7 or 18).
 fn score(dir: &Path, cloud: &Path) -> (u64, u64, u64, u64) {
-    let truth = truth_ghosts(dir);
+    let truth = TruthIndex::new(
+        TruthPoint::read_all(&std::fs::read(dir.join("truth_points.bin")).unwrap()),
+        &vlp16::Calibration::builtin(vlp16::Model::Vlp16).rings,
+    );
     let (_, points) = read_cloud(cloud);
     let (mut ghosts, mut ghosts_flagged, mut real, mut real_flagged) = (0, 0, 0, 0);
     for p in &points {
         let t = p.gps_time.unwrap() + 1.0e9;
         let ring = u16::from_le_bytes([p.extra_bytes[0], p.extra_bytes[1]]);
-        let bin = (t * 1e5).floor() as i64;
-        let ghost = (bin - 3..=bin + 3)
-            .filter_map(|b| truth.get(&(ring, b)))
-            .flatten()
-            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
-            .filter(|c| (c.0 - t).abs() < 2e-6)
+        let ghost = truth
+            .find(ring, t, 2e-6)
             .unwrap_or_else(|| panic!("no true firing at {t} ring {ring}"))
-            .1;
+            .ghost;
         let flagged = matches!(u8::from(p.classification), 7 | 18);
         if ghost {
             ghosts += 1;
