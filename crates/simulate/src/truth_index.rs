@@ -22,6 +22,7 @@ const BIN_S: f64 = 1e-5;
 ///     position: Vector3::new(1.0, 2.0, 3.0),
 ///     laser: 0,
 ///     surface: 0,
+///     ghost: false,
 /// }];
 /// // Laser 0 is ring 0 in this table.
 /// let index = TruthIndex::new(truth, &[0, 8]);
