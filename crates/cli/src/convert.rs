@@ -102,6 +102,12 @@ pub struct ConvertArgs {
     /// UDP destination port of Velodyne position packets.
     #[arg(long, default_value_t = 8308)]
     pub position_port: u16,
+    /// TCP port of an Ibeo LUX stream in a pcap/pcapng capture.
+    #[arg(long, default_value_t = 12002)]
+    pub ibeo_port: u16,
+    /// Ibeo layer numbering: which layer is the lowest beam.
+    #[arg(long, value_enum, default_value_t = crate::decode::LayerOrderArg::Layer0Lowest)]
+    pub ibeo_layer_order: crate::decode::LayerOrderArg,
     /// Filters applied to the finished cloud (as `lidar-georef filter`):
     /// convert writes beside the output, filters into it, removes its own.
     #[command(flatten)]
@@ -223,6 +229,18 @@ pub fn run(args: ConvertArgs) -> Result<()> {
     }
     let input = InputBytes::open(&lidar_path)?;
     let bytes = input.bytes();
+    // An Ibeo LUX (rig `model = "LUX4"`, or Ibeo messages and no Velodyne packets).
+    if let Some(container) = crate::convert_ibeo::ibeo_container(&args, &rig, bytes)? {
+        return crate::convert_ibeo::run(
+            &args,
+            &rig,
+            &lidar_path,
+            &input,
+            container,
+            &navigation,
+            started,
+        );
+    }
     let input_options = InputOptions {
         data_port: args.data_port,
         position_port: args.position_port,
@@ -231,6 +249,20 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         input.release_before(done.saturating_sub(16 << 20))
     })
     .with_context(|| format!("{}", lidar_path.display()))?;
+    // No Velodyne packets: an Ibeo LUX stream in the capture or session?
+    if scan.model.is_none()
+        && let Some(container) = crate::convert_ibeo::detect(&args, bytes)
+    {
+        return crate::convert_ibeo::run(
+            &args,
+            &rig,
+            &lidar_path,
+            &input,
+            container,
+            &navigation,
+            started,
+        );
+    }
     if let Some(err) = &scan.container_error {
         eprintln!(
             "warning: {}: {err}; converting what came before",

@@ -5,6 +5,7 @@
 mod calibrate;
 mod compare;
 mod convert;
+mod convert_ibeo;
 mod decode;
 mod filter;
 mod info;

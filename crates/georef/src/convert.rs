@@ -309,7 +309,7 @@ pub fn rig_model(model: LidarModel) -> Option<Model> {
         LidarModel::PuckHiRes => Some(Model::PuckHiRes),
         LidarModel::Hdl32e => Some(Model::Hdl32e),
         LidarModel::Vlp32c => Some(Model::Vlp32c),
-        LidarModel::Auto => None,
+        LidarModel::Auto | LidarModel::Lux4 => None,
     }
 }
 

@@ -125,7 +125,7 @@ impl LidarConfig {
     }
 }
 
-/// Velodyne sensor models (`lidar.model`).
+/// LiDAR sensor models (`lidar.model`): Velodyne models and the Ibeo LUX.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 pub enum LidarModel {
     /// `"VLP-16"` (Puck).
@@ -147,6 +147,16 @@ pub enum LidarModel {
     /// `"auto"`: read the factory byte of the data packets.
     #[serde(rename = "auto")]
     Auto,
+    /// `"LUX4"`: Ibeo LUX 4-layer (and SICK LD-MRS), scans 0x2202 over TCP 12002.
+    #[serde(rename = "LUX4")]
+    Lux4,
+}
+
+impl LidarModel {
+    /// Whether this is an Ibeo scanner (its input is Ibeo messages, not Velodyne packets).
+    pub fn is_ibeo(self) -> bool {
+        matches!(self, LidarModel::Lux4)
+    }
 }
 
 /// `[imu]`: the attitude source and its mounting.

@@ -109,6 +109,7 @@ fn every_enum_string_parses() {
         ("HDL-32E", LidarModel::Hdl32e),
         ("VLP-32C", LidarModel::Vlp32c),
         ("auto", LidarModel::Auto),
+        ("LUX4", LidarModel::Lux4),
     ] {
         let rig = Rig::from_toml_str(&format!("[lidar]\nmodel = \"{s}\"\n"), "r").unwrap();
         assert_eq!(rig.lidar.model, m);

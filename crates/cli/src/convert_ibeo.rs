@@ -1,0 +1,265 @@
+//! `lidar-georef convert` with an Ibeo LUX: rig `lidar.model = "LUX4"`, or
+//! an input holding Ibeo messages and no Velodyne packets.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use georef::ibeo_convert::{IbeoConvertOptions, IbeoConvertSummary, IbeoTimeSource, convert_ibeo};
+use georef::ibeo_input::{IbeoContainer, IbeoInputOptions, detect_ibeo};
+use georef::navigation::Navigation;
+use georef::rig::Rig;
+use georef::trajectory::{OrientationInterp, PositionInterp};
+use serde_json::json;
+
+use crate::convert::{ConvertArgs, InterpArg, PositionArg};
+use crate::decode::LayerOrderArg;
+use crate::input::InputBytes;
+use crate::progress::bytes_bar;
+
+fn input_options(args: &ConvertArgs) -> IbeoInputOptions {
+    IbeoInputOptions {
+        tcp_port: args.ibeo_port,
+    }
+}
+
+/// The Ibeo container of the LiDAR input when the rig names a LUX (an
+/// error if the input holds no Ibeo message), or when the input is an
+/// `.idc` file; `None` otherwise (a Velodyne input, or one to scan first).
+pub fn ibeo_container(
+    args: &ConvertArgs,
+    rig: &Rig,
+    bytes: &[u8],
+) -> Result<Option<IbeoContainer>> {
+    if rig.lidar.model.is_ibeo() {
+        return match detect_ibeo(bytes, input_options(args)) {
+            Some(c) => Ok(Some(c)),
+            None => bail!(
+                "the rig's lidar.model is \"LUX4\", but the LiDAR input holds no Ibeo messages \
+                 (an .idc file, TCP port {} in a capture, or an MCAP /lidar/ibeo channel)",
+                args.ibeo_port
+            ),
+        };
+    }
+    Ok(
+        (sensors::detect::container_magic(bytes) == Some(sensors::detect::Format::IbeoIdc))
+            .then_some(IbeoContainer::Idc),
+    )
+}
+
+/// The Ibeo container of an input in which no Velodyne packet was found.
+pub fn detect(args: &ConvertArgs, bytes: &[u8]) -> Option<IbeoContainer> {
+    detect_ibeo(bytes, input_options(args))
+}
+
+/// Runs the Ibeo `convert` and prints its summary.
+pub fn run(
+    args: &ConvertArgs,
+    rig: &Rig,
+    lidar_path: &Path,
+    input: &InputBytes,
+    container: IbeoContainer,
+    navigation: &Navigation,
+    started: Instant,
+) -> Result<()> {
+    let bytes = input.bytes();
+    let options = IbeoConvertOptions {
+        input: input_options(args),
+        orientation: match args.interp {
+            InterpArg::Slerp => OrientationInterp::Slerp,
+            InterpArg::Linear => OrientationInterp::LinearBlendOfRotatedPoints,
+        },
+        position: match args.position_interp {
+            PositionArg::Linear => PositionInterp::Linear,
+            PositionArg::Hermite => PositionInterp::CubicHermite,
+        },
+        layer_order: match args.ibeo_layer_order {
+            LayerOrderArg::Layer0Lowest => ibeo::LayerOrder::Layer0Lowest,
+            LayerOrderArg::Layer0Highest => ibeo::LayerOrder::Layer0Highest,
+        },
+    };
+    let filter_config = args.filters.config()?;
+    let unfiltered = filter_config.as_ref().map(|_| {
+        let mut name = args.output.file_name().unwrap_or_default().to_os_string();
+        name.push(".unfiltered.");
+        name.push(args.output.extension().unwrap_or_default());
+        args.output.with_file_name(name)
+    });
+    let bar = bytes_bar(bytes.len() as u64, args.quiet || args.json, "convert");
+    let summary = convert_ibeo(
+        bytes,
+        container,
+        navigation,
+        rig,
+        &options,
+        unfiltered.as_deref().unwrap_or(&args.output),
+        args.trajectory_out.as_deref(),
+        &|done| {
+            bar.set_position(done);
+            input.release_before(done.saturating_sub(16 << 20));
+        },
+    )
+    .with_context(|| {
+        format!(
+            "converting {} into {}",
+            lidar_path.display(),
+            args.output.display()
+        )
+    })?;
+    bar.finish_and_clear();
+    let filtered = match (&filter_config, &unfiltered) {
+        (Some(config), Some(path)) => {
+            let result = crate::filter::run_filters(
+                path,
+                &args.output,
+                config,
+                &args.filters.tiles(),
+                args.quiet || args.json,
+            );
+            let _ = std::fs::remove_file(path);
+            Some((config, result?))
+        }
+        _ => None,
+    };
+    let elapsed = started.elapsed().as_secs_f64();
+    let mut report = summary_json(args, lidar_path, navigation, &summary, elapsed);
+    if let Some((config, f)) = &filtered {
+        report["filter"] = crate::filter::summary_json(f, config);
+        report["points_out"] = json!(f.points_out);
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_summary(args, &summary, navigation, elapsed);
+        if let Some((config, f)) = &filtered {
+            crate::filter::print_summary(f, config);
+        }
+    }
+    Ok(())
+}
+
+fn time_source_name(s: IbeoTimeSource) -> &'static str {
+    match s {
+        IbeoTimeSource::SensorClock => "sensor-clock",
+        IbeoTimeSource::HostClock => "host-clock",
+        IbeoTimeSource::ReceiveTime => "receive-time",
+    }
+}
+
+fn summary_json(
+    args: &ConvertArgs,
+    lidar: &Path,
+    nav: &Navigation,
+    s: &IbeoConvertSummary,
+    elapsed: f64,
+) -> serde_json::Value {
+    let f = &s.input.framing;
+    json!({
+        "lidar": lidar,
+        "output": args.output,
+        "model": "LUX4",
+        "container": s.container.name(),
+        "crs": s.crs,
+        "origin_llh": [s.origin.lat_deg, s.origin.lon_deg, s.origin.height_m],
+        "scans": s.scans,
+        "points_in": s.points.points + s.points.zero_distance + s.points.out_of_range,
+        "points_out": s.cloud.points,
+        "dropped": {
+            "zero_distance": s.points.zero_distance,
+            "range": s.points.out_of_range,
+            "no_pose_outside_trajectory": s.no_pose_outside,
+            "no_pose_gap": s.no_pose_gap,
+            "no_pose_fix": s.no_pose_fix,
+            "bad_messages": s.bad_messages,
+            "scans_without_host_time": s.scans_without_host_time,
+        },
+        "first_bad_message": s.first_bad_message.as_ref().map(|b| format!("{}: {}", b.place, b.reason)),
+        "framing": {
+            "messages": f.messages,
+            "skipped_bytes": f.skipped_bytes,
+            "rejected_headers": f.rejected_headers,
+            "truncated_tail_bytes": f.truncated_tail_bytes,
+        },
+        "tcp": s.input.tcp.map(|t| json!({
+            "segments": t.segments,
+            "streams": t.streams,
+            "bytes": t.bytes,
+            "retransmitted_segments": t.retransmitted_segments,
+            "gaps": t.gaps,
+            "gap_bytes": t.gap_bytes,
+        })),
+        "time": {
+            "lidar_time_from": time_source_name(s.time_source),
+            "host_clock_sync": s.clocks.iter().map(crate::sync::clock_json).collect::<Vec<_>>(),
+            "leap_seconds": s.leap_seconds,
+            "points_gps_s": s.time_span_s.map(|(a, b)| json!([a, b])),
+            "trajectory_gps_s": [s.trajectory_span_s.0, s.trajectory_span_s.1],
+        },
+        "navigation": {
+            "formats": nav.formats,
+            "attitude_samples": s.track.attitude_samples,
+            "attitude_invalid": s.track.attitude_invalid,
+            "fixes_used": s.track.fixes_used,
+            "fixes_below_required_quality": s.track.fixes_below_quality,
+            "untimed_measurements": nav.untimed,
+        },
+        "trajectory_rows": s.trajectory_rows,
+        "bounds": {"min": s.cloud.min, "max": s.cloud.max},
+        "container_error": s.input.container_error,
+        "elapsed_s": elapsed,
+        "points_per_s": s.cloud.points as f64 / elapsed.max(1e-9),
+    })
+}
+
+fn print_summary(args: &ConvertArgs, s: &IbeoConvertSummary, nav: &Navigation, elapsed: f64) {
+    println!("georeferenced → {} ({})", args.output.display(), s.crs);
+    println!("  model          Ibeo LUX4 ({})", s.container.name());
+    println!(
+        "  points         {} in ({} scans), {} out",
+        s.points.points, s.scans, s.cloud.points
+    );
+    println!(
+        "  dropped        {} outside the trajectory, {} across gaps, {} without the required fix, {} out of range, {} zero distance, {} bad messages",
+        s.no_pose_outside,
+        s.no_pose_gap,
+        s.no_pose_fix,
+        s.points.out_of_range,
+        s.points.zero_distance,
+        s.bad_messages
+    );
+    if let Some(b) = &s.first_bad_message {
+        println!("  first bad      {}: {}", b.place, b.reason);
+    }
+    println!(
+        "  trajectory     {} attitude samples, {} fixes ({:?}), GPS {:.3} – {:.3} s",
+        s.track.attitude_samples,
+        s.track.fixes_used,
+        nav.formats,
+        s.trajectory_span_s.0,
+        s.trajectory_span_s.1
+    );
+    if let Some((a, b)) = s.time_span_s {
+        println!(
+            "  lidar time     GPS {a:.6} – {b:.6} s (from the {}, leap seconds {})",
+            match s.time_source {
+                IbeoTimeSource::SensorClock => "sensor's NTP clock",
+                IbeoTimeSource::HostClock => "host clock",
+                IbeoTimeSource::ReceiveTime => "receive times",
+            },
+            s.leap_seconds
+        );
+    }
+    for c in &s.clocks {
+        println!("  {}", crate::sync::clock_line(c));
+    }
+    if let Some(rows) = s.trajectory_rows {
+        println!("  trajectory csv {rows} rows");
+    }
+    if let Some(e) = &s.input.container_error {
+        println!("  warning        {e}");
+    }
+    println!(
+        "  rate           {:.1} M points/s ({elapsed:.3} s)",
+        s.cloud.points as f64 / elapsed.max(1e-9) / 1e6
+    );
+}
