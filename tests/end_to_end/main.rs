@@ -9,6 +9,7 @@ mod convert;
 mod decode;
 mod fixtures;
 mod ibeo;
+mod lux;
 mod peers;
 mod reference_pcd;
 mod support;

@@ -73,6 +73,12 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         summary.lidar_firings,
         summary.lidar_returns
     );
+    if summary.lux_scans > 0 {
+        println!(
+            "  lux:   {} scans, {} layer firings, {} returns",
+            summary.lux_scans, summary.lux_firings, summary.lux_returns
+        );
+    }
     println!("  imu:   {} MIP packets", summary.imu_packets);
     println!(
         "  gnss:  {} epochs ({} with a fix), {} SBP frames",

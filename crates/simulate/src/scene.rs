@@ -47,6 +47,9 @@ pub struct Scene {
     /// `[lidar]`: the VLP-16 simulation.
     #[serde(default)]
     pub lidar: LidarSimConfig,
+    /// `[lux]`: an Ibeo LUX 4 on the same vehicle (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lux: Option<LuxSimConfig>,
     /// `[imu]`: the MIP IMU simulation.
     #[serde(default)]
     pub imu: ImuSimConfig,
@@ -315,6 +318,112 @@ impl Default for LidarSimConfig {
             angle_noise_deg: 0.0,
             position_packet_interval_s: 1.0,
         }
+    }
+}
+
+/// `[lux]`: an Ibeo LUX 4 (4 layers at −1.2, −0.4, +0.4, +1.2°, layer 0
+/// lowest), mounted on the vehicle with its own lever arm and boresight.
+///
+/// The mirror turns at the scan rate (`scan_rate_hz` revolutions per
+/// second) and measures from `start_angle_deg` (left, positive) down to
+/// `end_angle_deg` (right); the angle falls linearly with time, 1/32° per
+/// tick, 11520 ticks per rotation. Layer pairs 0/1 and 2/3 fire in turn,
+/// one pair per angle step of 0.25° × rate / 12.5 Hz (constant
+/// resolution: 0.25°, 0.5°, 1° at 12.5, 25, 50 Hz), so each pair repeats
+/// every two steps; layers 2/3 fire only within +35°…−50° (outside it the
+/// LUX measures two layers). One message 0x2202 per scan, sent after its
+/// last measurement. Echoes: the first surface on the beam's axis only
+/// (echo 0); the LUX's second and third echoes (beam footprint split
+/// across edges, rain, glass) are not modelled.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LuxSimConfig {
+    /// `scan_rate_hz`: 12.5, 25 or 50 (default 12.5).
+    pub scan_rate_hz: f64,
+    /// `start_angle_deg`: first (leftmost) angle, degrees, at most +50 (default +50).
+    pub start_angle_deg: f64,
+    /// `end_angle_deg`: last (rightmost) angle, degrees, at least −60 (default −60).
+    pub end_angle_deg: f64,
+    /// `lever_arm_m`: the LUX's optical centre in the vehicle frame (FLU), metres.
+    pub lever_arm_m: [f64; 3],
+    /// `mount_rpy_deg`: boresight `[roll, pitch, yaw]`, degrees, LUX frame → vehicle frame.
+    pub mount_rpy_deg: [f64; 3],
+    /// `min_range_m`: no echo nearer, metres (default 0.3).
+    pub min_range_m: f64,
+    /// `max_range_m`: no echo farther, metres (default 200).
+    pub max_range_m: f64,
+    /// `range_noise_m`: Gaussian σ of the measured range, metres (default 0;
+    /// the range is sent in whole centimetres whatever the noise).
+    pub range_noise_m: f64,
+    /// `[lux.clock]`: the LUX's NTP clock (offset from UTC, skew) and its
+    /// TCP link to the host (latency, jitter).
+    pub clock: SensorClockConfig,
+}
+
+impl Default for LuxSimConfig {
+    fn default() -> Self {
+        LuxSimConfig {
+            scan_rate_hz: 12.5,
+            start_angle_deg: 50.0,
+            end_angle_deg: -60.0,
+            lever_arm_m: [0.0; 3],
+            mount_rpy_deg: [0.0; 3],
+            min_range_m: 0.3,
+            max_range_m: 200.0,
+            range_noise_m: 0.0,
+            clock: SensorClockConfig::default(),
+        }
+    }
+}
+
+impl LuxSimConfig {
+    /// The rig a user would write for this LUX: `base` with its `[lidar]`
+    /// replaced by the LUX (model `LUX4`, its lever arm, boresight and range gate).
+    pub fn rig(&self, base: &Rig) -> Rig {
+        let mut rig = base.clone();
+        rig.lidar = georef::rig::LidarConfig {
+            model: georef::rig::LidarModel::Lux4,
+            calibration: None,
+            mount_rpy_deg: self.mount_rpy_deg,
+            lever_arm_m: self.lever_arm_m,
+            min_range_m: self.min_range_m,
+            max_range_m: self.max_range_m,
+        };
+        rig
+    }
+
+    fn validate(&self) -> Result<()> {
+        if ![12.5, 25.0, 50.0].contains(&self.scan_rate_hz) {
+            return Err(bad("lux.scan_rate_hz", "must be 12.5, 25 or 50"));
+        }
+        if !(self.start_angle_deg <= 50.0
+            && self.end_angle_deg >= -60.0
+            && self.start_angle_deg > self.end_angle_deg)
+        {
+            return Err(bad(
+                "lux.end_angle_deg",
+                "need +50 ≥ start_angle_deg > end_angle_deg ≥ −60",
+            ));
+        }
+        if !(self.min_range_m >= 0.0
+            && self.max_range_m > self.min_range_m
+            && self.max_range_m <= 655.0)
+        {
+            return Err(bad(
+                "lux.max_range_m",
+                "must exceed lux.min_range_m ≥ 0 and be at most 655 m (u16 centimetres)",
+            ));
+        }
+        for (key, v) in [
+            ("lux.range_noise_m", self.range_noise_m),
+            ("lux.clock.latency_s", self.clock.latency_s),
+            ("lux.clock.jitter_mean_s", self.clock.jitter_mean_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(key, format!("must be ≥ 0, not {v}")));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -643,6 +752,9 @@ impl Scene {
                     "must exceed start_s",
                 ));
             }
+        }
+        if let Some(lux) = &self.lux {
+            lux.validate()?;
         }
         self.rig.validate().map_err(|e| bad("rig", e.to_string()))?;
         self.world()?;

@@ -25,6 +25,9 @@ use crate::rng::SplitMix64;
 use crate::scene::{ClocksConfig, DropoutFix, ReturnModeConfig, Scene};
 use crate::world::{Ray, SurfaceSummary, World};
 
+mod lux;
+pub use lux::{LUX_FOUR_LAYER_TICKS, LUX_TICKS_PER_ROTATION, LuxLogs, LuxScan, lux_elevation_rad};
+
 /// UDP port of Velodyne data packets.
 pub const DATA_PORT: u16 = 2368;
 /// UDP port of Velodyne position packets.
@@ -159,6 +162,8 @@ pub struct SimulatedLogs {
     pub gnss: GnssLogs,
     /// The true VRP trajectory at [`SBET_RATE_HZ`].
     pub sbet: Vec<SbetRecord>,
+    /// Ibeo LUX scans and truth points (empty without `[lux]`).
+    pub lux: LuxLogs,
 }
 
 /// One file written by [`Simulation::run`].
@@ -203,6 +208,15 @@ pub struct SimulationSummary {
     pub sbet_records: u64,
     /// Whether session.mcap was written.
     pub session_mcap: bool,
+    /// Ibeo LUX scans (0 without `[lux]`).
+    #[serde(default)]
+    pub lux_scans: u64,
+    /// LUX layer firings simulated.
+    #[serde(default)]
+    pub lux_firings: u64,
+    /// LUX firings that returned (= records of truth_points_lux.bin).
+    #[serde(default)]
+    pub lux_returns: u64,
     /// Files written, in order.
     pub files: Vec<OutputFile>,
 }
@@ -244,6 +258,9 @@ pub struct TruthFile {
     pub sbet: SbetInfo,
     /// `truth_points.bin`.
     pub truth_points: TruthPointsInfo,
+    /// `truth_points_lux.bin`, with a `[lux]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lux_truth_points: Option<TruthPointsInfo>,
     /// Clock offsets, skews and transport latencies.
     pub clocks: ClocksConfig,
     /// The true rig.
@@ -834,6 +851,7 @@ impl Simulation {
             imu: self.simulate_imu()?,
             gnss: self.simulate_gnss()?,
             sbet: self.truth_sbet(),
+            lux: self.simulate_lux(),
         })
     }
 
@@ -868,6 +886,7 @@ impl Simulation {
                 layout: TRUTH_POINT_LAYOUT.into(),
                 count: truth_points,
             },
+            lux_truth_points: None,
             clocks: s.clocks,
             rig: s.rig.clone(),
             surfaces: self.world.summaries(),
@@ -876,7 +895,10 @@ impl Simulation {
 
     /// Simulates and writes every file into `dir` (created if missing):
     /// `lidar.pcap`, `imu.mip`, `gnss.sbp`, `session.mcap`, `rig.toml` (as
-    /// measured), `truth.toml`, `truth.sbet`, `truth_points.bin`, `scene.toml`.
+    /// measured), `truth.toml`, `truth.sbet`, `truth_points.bin`, `scene.toml`;
+    /// with a `[lux]`, also `lidar.idc`, `rig_lux.toml` (the measured rig with
+    /// the LUX as its `[lidar]`) and `truth_points_lux.bin` (same layout,
+    /// `laser` = layer), and the `/lidar/ibeo` channel in `session.mcap`.
     pub fn run(&self, dir: impl AsRef<Path>) -> Result<SimulationSummary> {
         let dir = dir.as_ref();
         std::fs::create_dir_all(dir).map_err(io_error(dir))?;
@@ -938,10 +960,34 @@ impl Simulation {
         )?;
 
         let measured = self.scene.measured_rig().to_toml_string()?;
-        let session = self.write_session(dir, &logs, &lidar_msgs, &measured)?;
+        let lux_messages = logs.lux.messages()?;
+        let session = self.write_session(dir, &logs, &lidar_msgs, &lux_messages, &measured)?;
+        if let Some(lux) = &self.scene.lux {
+            write("lidar.idc", &logs.lux.idc_bytes()?)?;
+            write(
+                "rig_lux.toml",
+                lux.rig(&self.scene.measured_rig())
+                    .to_toml_string()?
+                    .as_bytes(),
+            )?;
+            let mut points = Vec::with_capacity(logs.lux.truth.len() * TRUTH_POINT_RECORD_LEN);
+            for p in &logs.lux.truth {
+                points.extend_from_slice(&p.to_bytes());
+            }
+            write("truth_points_lux.bin", &points)?;
+        }
 
         write("rig.toml", measured.as_bytes())?;
-        let truth = self.truth_file(logs.lidar.truth.len() as u64);
+        let mut truth = self.truth_file(logs.lidar.truth.len() as u64);
+        if self.scene.lux.is_some() {
+            truth.lux_truth_points = Some(TruthPointsInfo {
+                file: "truth_points_lux.bin".into(),
+                record_bytes: TRUTH_POINT_RECORD_LEN as u64,
+                layout: TRUTH_POINT_LAYOUT
+                    .replace("u16 laser (calibration order)", "u16 layer (0 lowest)"),
+                count: logs.lux.truth.len() as u64,
+            });
+        }
         let truth_text = toml::to_string(&truth).map_err(|e| Error::Truth(e.to_string()))?;
         write("truth.toml", truth_text.as_bytes())?;
         let mut sbet = Vec::new();
@@ -971,6 +1017,9 @@ impl Simulation {
             gnss_frames: logs.gnss.frames.len() as u64,
             sbet_records: logs.sbet.len() as u64,
             session_mcap: true,
+            lux_scans: logs.lux.scans.len() as u64,
+            lux_firings: logs.lux.firings,
+            lux_returns: logs.lux.truth.len() as u64,
             files,
         })
     }
@@ -980,6 +1029,7 @@ impl Simulation {
         dir: &Path,
         logs: &SimulatedLogs,
         lidar_msgs: &[(&TimedMessage, u16)],
+        lux_msgs: &[TimedMessage],
         rig_toml: &str,
     ) -> Result<OutputFile> {
         use sensors::mcap::{SessionStream, SessionWriter};
@@ -1001,6 +1051,10 @@ impl Simulation {
                 (1, &position)
             };
             all.push((m.host_receive_ns, order, stream, &m.bytes));
+        }
+        let ibeo = SessionStream::Ibeo;
+        for m in lux_msgs {
+            all.push((m.host_receive_ns, 4, &ibeo, &m.bytes));
         }
         for m in &logs.imu {
             all.push((m.host_receive_ns, 2, &mip, &m.bytes));

@@ -3,7 +3,9 @@
 //! A decoded point carries its laser ring and its firing time; one laser
 //! fires every 55.296 µs (VLP-16), so ring and time to within a few µs name
 //! one firing of the simulation, whose true world point is in
-//! `truth_points.bin`.
+//! `truth_points.bin`. The Ibeo LUX's returns (`truth_points_lux.bin`) are
+//! keyed the same way by layer and time (`rings` = `[0, 1, 2, 3]`): both
+//! points of a fired layer pair share a time, but not a layer.
 
 use std::collections::HashMap;
 
@@ -22,6 +24,7 @@ const BIN_S: f64 = 1e-5;
 ///     position: Vector3::new(1.0, 2.0, 3.0),
 ///     laser: 0,
 ///     surface: 0,
+///     ghost: false,
 /// }];
 /// // Laser 0 is ring 0 in this table.
 /// let index = TruthIndex::new(truth, &[0, 8]);
