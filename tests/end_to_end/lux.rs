@@ -236,3 +236,98 @@ fn free_running_lux_clock_is_synchronised_to_the_host_receive_times() {
         );
     }
 }
+
+/// LUX layer firings per sweep from +50° to −60° in 8-tick (0.25°) steps:
+/// pairs 0/1 at even steps everywhere, pairs 2/3 at odd steps within
+/// +35°…−50° (ticks 1120…−1600).
+fn lux_firings_per_scan() -> u64 {
+    (0..)
+        .map(|j: i32| (j, 1600 - 8 * j))
+        .take_while(|&(_, a)| a >= -1920)
+        .map(|(j, a)| {
+            if j % 2 == 0 || (-1600..=1120).contains(&a) {
+                2
+            } else {
+                0
+            }
+        })
+        .sum()
+}
+
+#[test]
+fn quick_lidar_comparison_report_is_made_of_the_run() {
+    let dir = temp_dir();
+    let report = dir.path().join("cmp.md");
+    let s = json_stdout(&run(&[
+        "simulate",
+        "--compare-lidars",
+        "--quick",
+        "-o",
+        dir.path().join("work").to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+        "--json",
+    ]));
+    let text = std::fs::read_to_string(&report).unwrap();
+    let duration = s["duration_s"].as_f64().unwrap();
+    assert_eq!(duration, 0.6);
+    let (vlp, lux) = (&s["sensors"][0], &s["sensors"][1]);
+    assert_eq!(vlp["sensor"], "VLP-16");
+    assert_eq!(lux["sensor"], "LUX4");
+    // Beams fired, in closed form: 384 firings per VLP-16 packet of
+    // 1.327104 ms; the LUX's whole sweeps that end within the drive
+    // (k / 12.5 Hz + 110°/360°/12.5 Hz < 0.6 s: 8) times its firings per sweep.
+    let packets = (duration * 1e6 / 1327.104).floor() as u64;
+    assert_eq!(vlp["firings"], packets * 384);
+    assert_eq!(lux["firings"], 8 * lux_firings_per_scan());
+    for sensor in [vlp, lux] {
+        let returns = sensor["returns"].as_u64().unwrap();
+        let rate = sensor["returns_per_s"].as_f64().unwrap();
+        assert!((rate - returns as f64 / duration).abs() < 1e-6);
+        // The report prints the run's numbers.
+        assert!(
+            text.contains(&format!("| {returns} ")),
+            "{returns} not in the report"
+        );
+        assert!(text.contains(&format!(
+            "{:.3} mm",
+            sensor["rms_truth_mm"].as_f64().unwrap()
+        )));
+        assert!(text.contains(&format!(
+            "{:.3} mm",
+            sensor["rms_scene_mm"].as_f64().unwrap()
+        )));
+        let classes: u64 = sensor["classes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c["returns"].as_u64().unwrap())
+            .sum();
+        assert_eq!(classes, returns, "every true return has a class");
+    }
+    // The VLP-16 is exact to the format; the LUX's rounding to whole
+    // centimetres gives 10/√12 mm along the beam.
+    assert!(vlp["rms_truth_mm"].as_f64().unwrap() < 2.0);
+    assert!((lux["rms_truth_mm"].as_f64().unwrap() - 2.887).abs() < 0.15);
+    // The LUX (0.5 m up, pitched 3° down, its highest beam 1.8° down) never
+    // sees the top of the 1 m box; the VLP-16 on the roof does.
+    assert_eq!(lux["classes"][2]["returns"], 0);
+    assert!(vlp["classes"][2]["returns"].as_u64().unwrap() > 0);
+    let c2c = s["cloud_to_cloud"].as_array().unwrap();
+    assert_eq!(c2c.len(), 2);
+    assert_eq!(c2c[0]["points"], lux["points_out"]);
+    assert_eq!(c2c[1]["points"], vlp["points_out"]);
+    assert!(text.contains(&format!("{:.1} mm", c2c[0]["p50_mm"].as_f64().unwrap())));
+    for png in [
+        "density_vlp16.png",
+        "density_lux4.png",
+        "returns_per_second.png",
+    ] {
+        let bytes = std::fs::read(dir.path().join("cmp").join(png)).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG", "{png}");
+        assert!(
+            text.contains(&format!("cmp/{png}")),
+            "{png} not in the report"
+        );
+    }
+}

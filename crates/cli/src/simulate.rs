@@ -8,7 +8,7 @@ use clap::Args;
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
     /// The scene file (TOML): surfaces, motion, sensors, clocks, rig.
-    #[arg(required_unless_present = "study")]
+    #[arg(required_unless_present_any = ["study", "compare_lidars"])]
     pub scene: Option<PathBuf>,
     /// Output directory (created if missing); with `--study`, the working
     /// directory of the study's sessions.
@@ -16,14 +16,20 @@ pub struct SimulateArgs {
     pub output: PathBuf,
     /// Run the accuracy study instead: simulate → convert with and without
     /// each correction → compare with the truth, and write the report.
-    #[arg(long, conflicts_with_all = ["scene", "seed", "duration"])]
+    #[arg(long, conflicts_with_all = ["scene", "seed", "duration", "compare_lidars"])]
     pub study: bool,
-    /// With `--study`: where to write the report (its plots go in a folder
-    /// named after it, beside it).
-    #[arg(long, requires = "study", default_value = "docs/accuracy.md")]
-    pub report: PathBuf,
-    /// With `--study`: short drives and fewer sweeps (what CI runs).
-    #[arg(long, requires = "study")]
+    /// Run the LiDAR comparison instead: a VLP-16 and an Ibeo LUX 4 on the
+    /// same simulated drive (tests/fixtures/scenes/lux_street.toml), each
+    /// converted and measured against the truth, and write the report.
+    #[arg(long, conflicts_with_all = ["scene", "seed", "duration"])]
+    pub compare_lidars: bool,
+    /// With `--study` or `--compare-lidars`: where to write the report (its
+    /// plots go in a folder named after it, beside it; default
+    /// docs/accuracy.md or docs/lidar-comparison.md).
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// With `--study` or `--compare-lidars`: short drives (what CI runs).
+    #[arg(long)]
     pub quick: bool,
     /// Random seed (overrides the scene's `seed`).
     #[arg(long)]
@@ -39,6 +45,12 @@ pub struct SimulateArgs {
 pub fn run(args: SimulateArgs) -> Result<()> {
     if args.study {
         return run_study(&args);
+    }
+    if args.compare_lidars {
+        return run_comparison(&args);
+    }
+    if args.report.is_some() || args.quick {
+        anyhow::bail!("--report and --quick go with --study or --compare-lidars");
     }
     let scene_path = args.scene.clone().context("give a scene file")?;
     let mut scene = ::simulate::Scene::load(&scene_path)
@@ -91,15 +103,47 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     Ok(())
 }
 
-fn run_study(args: &SimulateArgs) -> Result<()> {
-    if let Some(parent) = args.report.parent().filter(|p| !p.as_os_str().is_empty()) {
+/// The study's options, the report defaulting to `default_report`.
+fn study_options(args: &SimulateArgs, default_report: &str) -> Result<crate::study::StudyOptions> {
+    let report = args
+        .report
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(default_report));
+    if let Some(parent) = report.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).with_context(|| format!("{}", parent.display()))?;
     }
-    let results = crate::study::run(&crate::study::StudyOptions {
+    Ok(crate::study::StudyOptions {
         work_dir: args.output.clone(),
-        report: args.report.clone(),
+        report,
         quick: args.quick,
-    })?;
+    })
+}
+
+fn run_comparison(args: &SimulateArgs) -> Result<()> {
+    let options = study_options(args, "docs/lidar-comparison.md")?;
+    let r = crate::study::lidars::run(&options)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+        return Ok(());
+    }
+    println!(
+        "LiDAR comparison ({}) in {:.0} s: {}",
+        if r.quick { "quick" } else { "full" },
+        r.elapsed_s,
+        options.report.display()
+    );
+    for s in &r.sensors {
+        println!(
+            "  {:<7} {:>9.0} returns/s, RMS to truth {:.3} mm, to the scene {:.3} mm",
+            s.sensor, s.returns_per_s, s.rms_truth_mm, s.rms_scene_mm
+        );
+    }
+    Ok(())
+}
+
+fn run_study(args: &SimulateArgs) -> Result<()> {
+    let options = study_options(args, "docs/accuracy.md")?;
+    let results = crate::study::run(&options)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&results)?);
         return Ok(());
@@ -108,7 +152,7 @@ fn run_study(args: &SimulateArgs) -> Result<()> {
         "accuracy study ({}) in {:.0} s: {}",
         if results.quick { "quick" } else { "full" },
         results.elapsed_s,
-        args.report.display()
+        options.report.display()
     );
     for r in &results.rows {
         println!(

@@ -10,6 +10,7 @@
 //! effect, the point-by-point distance between the two clouds.
 
 mod cloud;
+pub mod lidars;
 mod report;
 
 use std::path::{Path, PathBuf};
@@ -163,6 +164,7 @@ struct Session {
     name: String,
     dir: PathBuf,
     sim: Simulation,
+    summary: simulate::SimulationSummary,
     truth: TruthIndex,
     rig: Rig,
 }
@@ -171,7 +173,8 @@ impl Session {
     fn simulate(work: &Path, name: &str, scene: Scene) -> Result<Session> {
         let dir = work.join(name);
         let sim = Simulation::new(scene).with_context(|| format!("scene {name}"))?;
-        sim.run(&dir)
+        let summary = sim
+            .run(&dir)
             .with_context(|| format!("simulating {name} into {}", dir.display()))?;
         let truth_bytes = std::fs::read(dir.join("truth_points.bin"))?;
         let truth = TruthIndex::new(
@@ -183,6 +186,7 @@ impl Session {
             name: name.to_owned(),
             dir,
             sim,
+            summary,
             truth,
             rig,
         })
