@@ -171,6 +171,17 @@ fn timed_navigation(
 /// The LUX clock against the host: one pair per scan with a receive time,
 /// (scan end time, receive time), UNIX seconds. Nothing is known of the
 /// delay after the last measurement: it is all estimated.
+///
+/// ```
+/// use georef::ibeo_convert::ibeo_clock;
+/// use georef::ibeo_input::{IbeoContainer, IbeoInputOptions};
+/// let idc = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"),
+///     "/../../../shared/data/ibeo/ldmrs_scan_2202_139pts.idc")).unwrap();
+/// // An .idc file carries no host receive times: nothing to synchronise to.
+/// let err = ibeo_clock(&idc, IbeoContainer::Idc, IbeoInputOptions::default(),
+///     georef::clock_sync::SyncConfig::default()).unwrap_err();
+/// assert!(err.to_string().contains("no host receive times"), "{err}");
+/// ```
 pub fn ibeo_clock(
     bytes: &[u8],
     container: IbeoContainer,
