@@ -3,7 +3,9 @@
 //! A decoded point carries its laser ring and its firing time; one laser
 //! fires every 55.296 µs (VLP-16), so ring and time to within a few µs name
 //! one firing of the simulation, whose true world point is in
-//! `truth_points.bin`.
+//! `truth_points.bin`. The Ibeo LUX's returns (`truth_points_lux.bin`) are
+//! keyed the same way by layer and time (`rings` = `[0, 1, 2, 3]`): both
+//! points of a fired layer pair share a time, but not a layer.
 
 use std::collections::HashMap;
 
