@@ -135,6 +135,11 @@ fn fmt_mm(v: f64) -> String {
     }
 }
 
+/// A Markdown table cell: pipes inside it escaped.
+fn cell(text: &str) -> String {
+    text.replace('|', "\\|")
+}
+
 fn row_line(r: &CorrectionRow) -> String {
     let agree = match r.agreement() {
         Some(a) => format!(
@@ -150,15 +155,15 @@ fn row_line(r: &CorrectionRow) -> String {
     };
     format!(
         "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-        r.correction,
-        r.scenario,
+        cell(&r.correction),
+        cell(&r.scenario),
         fmt_mm(r.without_mm),
         fmt_mm(r.with_mm),
         if r.reduces_error() { "yes" } else { "**no**" },
         r.effect_mm.map(fmt_mm).unwrap_or_else(|| "—".into()),
         r.predicted_mm.map(fmt_mm).unwrap_or_else(|| "—".into()),
         agree,
-        r.formula,
+        cell(&r.formula),
     )
 }
 
