@@ -1,7 +1,9 @@
 //! Live sources for recording: one receive thread per source (a UDP socket,
 //! a TCP connection, a serial port), each message framed
-//! ([`crate::stream::StreamFramer`] for device streams, one datagram per
-//! message for Velodyne UDP), stamped with the host receive time right after
+//! ([`crate::stream::StreamFramer`] for device streams, an
+//! [`ExternalStreamFramer`] the binary supplies for protocols `sensors` does
+//! not know, such as an Ibeo LUX's TCP stream, one datagram per message for
+//! Velodyne UDP), stamped with the host receive time right after
 //! the read returned, and sent to a bounded queue that one writer drains.
 //!
 //! Nothing is dropped silently: [`SourceCounters`] count the messages and
@@ -67,6 +69,55 @@ pub enum Endpoint {
     },
 }
 
+/// A framer for a byte stream in a protocol `sensors` does not know (an
+/// Ibeo LUX's TCP stream): the binary supplies it, the receive thread runs
+/// it. One framer per connection, fed the bytes as they arrive.
+pub trait ExternalStreamFramer {
+    /// Takes the next bytes of the stream and hands each complete message
+    /// (header included, as recorded) to `emit`.
+    fn push(&mut self, chunk: &[u8], emit: &mut dyn FnMut(&[u8]));
+    /// Ends the stream: hands out what is still complete; the rest counts
+    /// as skipped.
+    fn finish(&mut self, emit: &mut dyn FnMut(&[u8]));
+    /// What was rejected or skipped so far.
+    fn counts(&self) -> ExternalFramingCounts;
+}
+
+/// What an [`ExternalStreamFramer`] rejected or skipped.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ExternalFramingCounts {
+    /// Frame candidates rejected (a header with an impossible size, ...).
+    pub rejected_frames: u64,
+    /// Bytes skipped between messages, including an incomplete tail.
+    pub skipped_bytes: u64,
+}
+
+/// An externally supplied framing: a protocol name and how to make its
+/// framer. Two are equal when their protocol names are.
+#[derive(Clone, Copy)]
+pub struct ExternalFraming {
+    /// Protocol name (`ibeo`), shown in `Debug` output and errors.
+    pub protocol: &'static str,
+    /// Makes a fresh framer (one per connection).
+    pub make: fn() -> Box<dyn ExternalStreamFramer>,
+}
+
+impl std::fmt::Debug for ExternalFraming {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ExternalFraming")
+            .field("protocol", &self.protocol)
+            .finish_non_exhaustive()
+    }
+}
+
+impl PartialEq for ExternalFraming {
+    fn eq(&self, other: &Self) -> bool {
+        self.protocol == other.protocol
+    }
+}
+
+impl Eq for ExternalFraming {}
+
 /// How a source's bytes become messages.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Framing {
@@ -78,6 +129,8 @@ pub enum Framing {
     },
     /// A device byte stream framed by its protocol.
     Device(DeviceProtocol),
+    /// A byte stream framed by a framer the caller supplies (Ibeo).
+    External(ExternalFraming),
 }
 
 /// One live source.
@@ -108,6 +161,9 @@ pub struct SourceCounters {
     pub bad_checksums: AtomicU64,
     /// Bytes skipped between frames (noise, bad frames).
     pub skipped_bytes: AtomicU64,
+    /// Frame candidates an external framer rejected (Ibeo headers with an
+    /// impossible size).
+    pub rejected_frames: AtomicU64,
     /// Times the host clock stepped back (held at the last time).
     pub clock_steps_back: AtomicU64,
     /// The source has stopped (stop flag, end of stream or error).
@@ -312,6 +368,62 @@ fn is_timeout(e: &std::io::Error) -> bool {
     )
 }
 
+/// The framer of a byte stream: a device protocol's or an external one.
+enum ByteFramer {
+    Device(StreamFramer),
+    External(Box<dyn ExternalStreamFramer>),
+}
+
+impl ByteFramer {
+    fn new(framing: Framing) -> Option<ByteFramer> {
+        match framing {
+            Framing::Device(p) => Some(ByteFramer::Device(StreamFramer::new(p))),
+            Framing::External(e) => Some(ByteFramer::External((e.make)())),
+            Framing::Datagram { .. } => None,
+        }
+    }
+
+    fn push(&mut self, bytes: &[u8], t: u64, outlet: &mut Outlet) {
+        match self {
+            ByteFramer::Device(f) => f.push(bytes, |frame| outlet.send(t, frame)),
+            ByteFramer::External(f) => f.push(bytes, &mut |frame| outlet.send(t, frame)),
+        }
+    }
+
+    /// The receive timed out: a device framer hands out a frame it holds
+    /// back for want of the next start byte.
+    fn idle(&mut self, t: u64, outlet: &mut Outlet) {
+        if let ByteFramer::Device(f) = self {
+            f.flush_idle(|frame| outlet.send(t, frame));
+        }
+    }
+
+    fn finish(&mut self, t: u64, outlet: &mut Outlet) {
+        match self {
+            ByteFramer::Device(f) => f.finish(|frame| outlet.send(t, frame)),
+            ByteFramer::External(f) => f.finish(&mut |frame| outlet.send(t, frame)),
+        }
+    }
+
+    fn store_counts(&self, counters: &SourceCounters) {
+        let (bad_checksums, skipped, rejected) = match self {
+            ByteFramer::Device(f) => {
+                let s = f.stats();
+                (s.bad_checksums, s.skipped_bytes + s.truncated_tail_bytes, 0)
+            }
+            ByteFramer::External(f) => {
+                let c = f.counts();
+                (0, c.skipped_bytes, c.rejected_frames)
+            }
+        };
+        counters
+            .bad_checksums
+            .store(bad_checksums, Ordering::Relaxed);
+        counters.skipped_bytes.store(skipped, Ordering::Relaxed);
+        counters.rejected_frames.store(rejected, Ordering::Relaxed);
+    }
+}
+
 fn udp_loop(
     socket: UdpSocket,
     framing: Framing,
@@ -321,17 +433,13 @@ fn udp_loop(
     stop: &AtomicBool,
 ) -> Result<()> {
     let mut buffer = vec![0u8; MAX_DATAGRAM];
-    let mut framer = match framing {
-        Framing::Device(p) => Some(StreamFramer::new(p)),
-        Framing::Datagram { .. } => None,
-    };
+    let mut framer = ByteFramer::new(framing);
     while !stop.load(Ordering::Relaxed) && !outlet.disconnected {
         let n = match socket.recv(&mut buffer) {
             Ok(n) => n,
             Err(e) if is_timeout(&e) => {
                 if let Some(f) = framer.as_mut() {
-                    let t = clock.now();
-                    f.flush_idle(|frame| outlet.send(t, frame));
+                    f.idle(clock.now(), &mut outlet);
                 }
                 continue;
             }
@@ -343,8 +451,8 @@ fn udp_loop(
         };
         match (&mut framer, framing) {
             (Some(f), _) => {
-                f.push(datagram, |frame| outlet.send(t, frame));
-                store_framing(counters, f);
+                f.push(datagram, t, &mut outlet);
+                f.store_counts(counters);
             }
             (None, Framing::Datagram { size: Some(size) }) if n != size => {
                 counters
@@ -355,21 +463,10 @@ fn udp_loop(
         }
     }
     if let Some(f) = framer.as_mut() {
-        let t = clock.now();
-        f.finish(|frame| outlet.send(t, frame));
-        store_framing(counters, f);
+        f.finish(clock.now(), &mut outlet);
+        f.store_counts(counters);
     }
     Ok(())
-}
-
-fn store_framing(counters: &SourceCounters, framer: &StreamFramer) {
-    let s = framer.stats();
-    counters
-        .bad_checksums
-        .store(s.bad_checksums, Ordering::Relaxed);
-    counters
-        .skipped_bytes
-        .store(s.skipped_bytes + s.truncated_tail_bytes, Ordering::Relaxed);
 }
 
 fn byte_loop(
@@ -380,17 +477,13 @@ fn byte_loop(
     counters: &SourceCounters,
     stop: &AtomicBool,
 ) -> Result<()> {
-    let protocol = match framing {
-        Framing::Device(p) => p,
-        Framing::Datagram { .. } => {
-            return Err(Error::Unsupported {
-                what: "live source",
-                offset: 0,
-                reason: "datagram framing on a byte stream".to_owned(),
-            });
-        }
+    let Some(mut framer) = ByteFramer::new(framing) else {
+        return Err(Error::Unsupported {
+            what: "live source",
+            offset: 0,
+            reason: "datagram framing on a byte stream".to_owned(),
+        });
     };
-    let mut framer = StreamFramer::new(protocol);
     let mut buffer = vec![0u8; 16 * 1024];
     let mut result = Ok(());
     while !stop.load(Ordering::Relaxed) && !outlet.disconnected {
@@ -399,22 +492,99 @@ fn byte_loop(
             Ok(n) => {
                 let t = clock.now();
                 if let Some(bytes) = buffer.get(..n) {
-                    framer.push(bytes, |frame| outlet.send(t, frame));
+                    framer.push(bytes, t, &mut outlet);
                 }
-                store_framing(counters, &framer);
+                framer.store_counts(counters);
             }
-            Err(e) if is_timeout(&e) => {
-                let t = clock.now();
-                framer.flush_idle(|frame| outlet.send(t, frame));
-            }
+            Err(e) if is_timeout(&e) => framer.idle(clock.now(), &mut outlet),
             Err(e) => {
                 result = Err(Error::Io(e));
                 break;
             }
         }
     }
-    let t = clock.now();
-    framer.finish(|frame| outlet.send(t, frame));
-    store_framing(counters, &framer);
+    framer.finish(clock.now(), &mut outlet);
+    framer.store_counts(counters);
     result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+    use std::net::TcpListener;
+
+    /// Lines ending in `\n` are messages; a line longer than 8 bytes is rejected.
+    #[derive(Default)]
+    struct LineFramer {
+        held: Vec<u8>,
+        counts: ExternalFramingCounts,
+    }
+
+    impl ExternalStreamFramer for LineFramer {
+        fn push(&mut self, chunk: &[u8], emit: &mut dyn FnMut(&[u8])) {
+            for &b in chunk {
+                self.held.push(b);
+                if b == b'\n' {
+                    if self.held.len() > 8 {
+                        self.counts.rejected_frames += 1;
+                        self.counts.skipped_bytes += self.held.len() as u64;
+                    } else {
+                        emit(&self.held);
+                    }
+                    self.held.clear();
+                }
+            }
+        }
+        fn finish(&mut self, _emit: &mut dyn FnMut(&[u8])) {
+            self.counts.skipped_bytes += self.held.len() as u64;
+            self.held.clear();
+        }
+        fn counts(&self) -> ExternalFramingCounts {
+            self.counts
+        }
+    }
+
+    #[test]
+    fn an_external_framer_frames_a_tcp_stream_and_counts_its_skips() {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = listener.local_addr().unwrap();
+        let framing = ExternalFraming {
+            protocol: "lines",
+            make: || Box::new(LineFramer::default()),
+        };
+        assert_eq!(
+            format!("{framing:?}"),
+            r#"ExternalFraming { protocol: "lines", .. }"#
+        );
+        let source = LiveSource {
+            name: "lidar".into(),
+            stream: SessionStream::Ibeo,
+            endpoint: Endpoint::Tcp { connect: addr },
+            framing: Framing::External(framing),
+        };
+        let (sender, receiver) = crossbeam_channel::bounded(16);
+        let stop = Arc::new(AtomicBool::new(false));
+        let running = spawn(source, sender, stop).unwrap();
+        let (mut peer, _) = listener.accept().unwrap();
+        // Cut mid-message: the framer joins the pieces.
+        peer.write_all(b"one\ntw").unwrap();
+        peer.flush().unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+        peer.write_all(b"o\nmuch too long\nthree\ncut").unwrap();
+        drop(peer);
+        let counters = Arc::clone(&running.counters);
+        running.join().unwrap();
+        let got: Vec<ReceivedMessage> = receiver.iter().collect();
+        let data: Vec<&[u8]> = got.iter().map(|m| m.data.as_slice()).collect();
+        assert_eq!(data, [&b"one\n"[..], b"two\n", b"three\n"]);
+        assert!(got.iter().all(|m| m.stream == SessionStream::Ibeo));
+        assert!(
+            got.windows(2)
+                .all(|w| w[0].host_receive_ns <= w[1].host_receive_ns)
+        );
+        assert_eq!(counters.messages(), 3);
+        assert_eq!(counters.rejected_frames.load(Ordering::Relaxed), 1);
+        assert_eq!(counters.skipped_bytes.load(Ordering::Relaxed), 14 + 3);
+    }
 }
