@@ -1,7 +1,8 @@
 //! `replay` into loopback UDP and pseudo-terminals while `record` runs: the
 //! recording must hold every message of the simulated session byte for
 //! byte, none lost, with host times that never go back; a killed recorder
-//! leaves a readable file; rotated files together hold every message once.
+//! leaves a readable file; rotated files together hold every message once;
+//! an Ibeo LUX served over TCP is recorded message for message.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -457,4 +458,170 @@ fn live_georef_equals_convert(speed: &str, duration_s: f64) -> serde_json::Value
         "the two files differ"
     );
     g.clone()
+}
+
+/// A simulated LUX session replayed with the LUX on TCP (as the sensor
+/// serves port 12002) and IMU/GNSS on pseudo-terminals while `record
+/// --lidar-tcp` runs: every `/lidar/ibeo` message arrives byte for byte, in
+/// order, none lost, nothing skipped, and `convert --session` reads the
+/// recording.
+#[test]
+fn record_a_lux_over_tcp_holds_every_ibeo_message_and_converts() {
+    let dir = temp_dir();
+    let sim = dir.path().join("sim");
+    let out = run(&[
+        "simulate",
+        fixture("scenes/lux_street.toml").to_str().expect("path"),
+        "-o",
+        sim.to_str().expect("path"),
+        "--duration",
+        "1",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let session = sim.join("session.mcap");
+    let rig = sim.join("rig_lux.toml");
+    let output = dir.path().join("lux.mcap");
+    let mut keep = Vec::new();
+    let (imu_out, imu_in) = serial_link(&mut keep);
+    let (gnss_out, gnss_in) = serial_link(&mut keep);
+    // The Velodyne streams of the session go to sockets nobody reads.
+    let sink_data = std::net::UdpSocket::bind("127.0.0.1:0").expect("UDP");
+    let sink_position = std::net::UdpSocket::bind("127.0.0.1:0").expect("UDP");
+    let lux_port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port();
+    let lux_addr = format!("127.0.0.1:{lux_port}");
+    let mut replay = binary()
+        .args(["replay", "--json", "--speed", "1"])
+        .arg(&session)
+        .arg("--lidar-udp")
+        .arg(sink_data.local_addr().expect("addr").to_string())
+        .arg("--position-udp")
+        .arg(sink_position.local_addr().expect("addr").port().to_string())
+        .arg("--imu-serial")
+        .arg(&imu_out)
+        .arg("--gnss-serial")
+        .arg(&gnss_out)
+        .args(["--lidar-tcp", &lux_addr])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("replay starts");
+    let mut replay_err = BufReader::new(replay.stderr.take().expect("stderr")).lines();
+    let waiting = replay_err.next().expect("a line").expect("text");
+    assert!(waiting.contains("waiting for a LiDAR client"), "{waiting}");
+    let replay_err =
+        std::thread::spawn(move || replay_err.map_while(Result::ok).collect::<Vec<_>>());
+
+    let mut recorder = binary()
+        .args(["record", "--rig"])
+        .arg(&rig)
+        .arg("-o")
+        .arg(&output)
+        .args(["--lidar-tcp", &lux_addr])
+        .arg("--imu-serial")
+        .arg(&imu_in)
+        .arg("--gnss-serial")
+        .arg(&gnss_in)
+        .args(["--json", "--status-interval", "0.2"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("record starts");
+    let mut lines = BufReader::new(recorder.stdout.take().expect("stdout")).lines();
+    let started = lines.next().expect("a first line").expect("text");
+    assert!(started.contains("\"started\""), "{started}");
+    assert!(started.contains("Tcp"), "{started}");
+    let collector = std::thread::spawn(move || lines.map_while(Result::ok).collect::<Vec<_>>());
+    let replay_out = replay.wait_with_output().expect("replay runs");
+    let replay_json = json_stdout(&replay_out);
+    assert_eq!(replay_json["send_errors"], 0, "{:?}", replay_err.join());
+    std::thread::sleep(Duration::from_millis(500));
+    send_signal(&recorder, "-TERM");
+    let status = recorder.wait().expect("record ends");
+    let mut stderr = String::new();
+    if let Some(mut e) = recorder.stderr.take() {
+        let _ = e.read_to_string(&mut stderr);
+    }
+    assert!(status.success(), "record failed: {status:?}\n{stderr}");
+    let lines = collector.join().expect("collector");
+    drop(keep);
+    let summary: serde_json::Value = lines
+        .iter()
+        .rev()
+        .find(|l| l.contains("\"finished\""))
+        .map(|l| serde_json::from_str(l).expect("JSON summary"))
+        .expect("a summary");
+    let statuses: Vec<serde_json::Value> = lines
+        .iter()
+        .filter(|l| l.contains("\"status\""))
+        .map(|l| serde_json::from_str(l).expect("JSON status"))
+        .collect();
+
+    // The session's LUX, IMU and GNSS streams, and nothing of the Velodyne.
+    let mut original = read_streams(&[session]);
+    original.retain(|topic, _| !topic.starts_with("/lidar/velodyne"));
+    let recorded = read_streams(std::slice::from_ref(&output));
+    let lux = &original["/lidar/ibeo"];
+    assert!(lux.len() >= 10, "{} LUX messages", lux.len());
+    assert_identical(&original, &recorded);
+
+    // The summary counts the scans (independently: parsed here) and no skips.
+    let scans = lux
+        .iter()
+        .filter(|(m, _)| {
+            ibeo::Message::parse(m, 0)
+                .expect("an Ibeo message")
+                .data_type()
+                == ibeo::data_type::SCAN
+        })
+        .count();
+    assert!(scans >= 10, "{scans} scans");
+    eprintln!(
+        "record LUX: {} ibeo messages, {} scans, {:.1} scans/s, summary {}",
+        lux.len(),
+        scans,
+        summary["ibeo"]["scans_per_s"].as_f64().unwrap_or(f64::NAN),
+        summary["ibeo"]
+    );
+    assert_eq!(summary["ibeo"]["scans"], scans, "{summary}");
+    assert_eq!(summary["ibeo"]["bad_messages"], 0, "{summary}");
+    assert_eq!(
+        summary["streams"]["ibeo"]["messages"],
+        lux.len(),
+        "{summary}"
+    );
+    assert_eq!(summary["velodyne"]["packets"], 0, "{summary}");
+    assert_eq!(summary["queue_overflows"], 0, "{summary}");
+    let source = &summary["sources"]["lidar"];
+    assert_eq!(source["messages"], lux.len(), "{summary}");
+    assert_eq!(source["skipped_bytes"], 0, "{summary}");
+    assert_eq!(source["rejected_frames"], 0, "{summary}");
+    assert!(
+        statuses
+            .iter()
+            .any(|s| s["lux_scans_per_s"].as_f64().unwrap_or(0.0) > 0.0),
+        "a status line shows the scan rate: {statuses:?}"
+    );
+
+    // convert reads the recorded session with the LUX rig.
+    let cloud = dir.path().join("lux.las");
+    let converted = json_stdout(&run(&[
+        "convert",
+        "--rig",
+        rig.to_str().expect("path"),
+        "--session",
+        output.to_str().expect("path"),
+        "-o",
+        cloud.to_str().expect("path"),
+        "--json",
+    ]));
+    let (_, points) = crate::support::read_cloud(&cloud);
+    assert!(points.len() > 1000, "{} points", points.len());
+    assert_eq!(converted["points_out"], points.len(), "{converted}");
 }

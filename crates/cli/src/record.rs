@@ -16,7 +16,10 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use georef::rig::{GnssFormat, ImuFormat, Rig};
-use sensors::live::{Endpoint, Framing, LiveSource, ReceivedMessage, RunningSource};
+use sensors::live::{
+    Endpoint, ExternalFraming, ExternalFramingCounts, ExternalStreamFramer, Framing, LiveSource,
+    ReceivedMessage, RunningSource,
+};
 use sensors::mcap::{SessionStream, SessionWriter};
 use sensors::records::FixQuality;
 use sensors::stream::DeviceProtocol;
@@ -41,6 +44,10 @@ pub struct RecordArgs {
     /// Velodyne position packets: `HOST:PORT` or `PORT` (on the data address) [default: 8308].
     #[arg(long, value_name = "ADDR|PORT")]
     pub position_udp: Option<String>,
+    /// Ibeo LUX: the sensor's `HOST[:PORT]` to connect to (port 12002 when
+    /// not given); its messages go on `/lidar/ibeo` instead of the Velodyne UDP streams.
+    #[arg(long, value_name = "ADDR", conflicts_with_all = ["lidar_udp", "position_udp"])]
+    pub lidar_tcp: Option<String>,
     /// IMU serial port, `PATH[@BAUD]` (default 115200 baud); MIP packets.
     #[arg(long, value_name = "PATH[@BAUD]")]
     pub imu_serial: Option<String>,
@@ -295,9 +302,98 @@ pub fn parse_serial(s: &str) -> Result<(PathBuf, u32)> {
     }
 }
 
+/// The Ibeo LUX's TCP port when the address gives none.
+pub const IBEO_TCP_PORT: u16 = 12002;
+
+/// `HOST[:PORT]` of an Ibeo LUX (port [`IBEO_TCP_PORT`] when not given).
+pub fn parse_ibeo_addr(s: &str) -> Result<SocketAddr> {
+    if let Ok(ip) = s.parse::<IpAddr>() {
+        return Ok(SocketAddr::new(ip, IBEO_TCP_PORT));
+    }
+    if !s.contains(':') && s.parse::<u16>().is_err() {
+        return parse_addr(&format!("{s}:{IBEO_TCP_PORT}"), None);
+    }
+    parse_addr(s, None)
+}
+
+/// The Ibeo crate's chunked framer, run by `sensors::live` on the LUX's TCP stream.
+#[derive(Default)]
+struct IbeoStreamFramer {
+    framer: ibeo::StreamFramer,
+    message: Vec<u8>,
+}
+
+impl IbeoStreamFramer {
+    fn framing() -> ExternalFraming {
+        ExternalFraming {
+            protocol: "ibeo",
+            make: || Box::new(IbeoStreamFramer::default()),
+        }
+    }
+
+    fn drain(&mut self, emit: &mut dyn FnMut(&[u8])) {
+        while let Some(m) = self.framer.next_message() {
+            self.message.clear();
+            self.message.extend_from_slice(m.header_bytes());
+            self.message.extend_from_slice(m.payload());
+            emit(&self.message);
+        }
+    }
+}
+
+impl ExternalStreamFramer for IbeoStreamFramer {
+    fn push(&mut self, chunk: &[u8], emit: &mut dyn FnMut(&[u8])) {
+        self.framer.push(chunk);
+        self.drain(emit);
+    }
+
+    fn finish(&mut self, emit: &mut dyn FnMut(&[u8])) {
+        self.framer.finish();
+        self.drain(emit);
+    }
+
+    fn counts(&self) -> ExternalFramingCounts {
+        let c = self.framer.counts();
+        ExternalFramingCounts {
+            rejected_frames: c.rejected_headers,
+            skipped_bytes: c.skipped_bytes + c.truncated_tail_bytes,
+        }
+    }
+}
+
 /// The sources of a recording: command-line options over the rig's `[source]`.
 fn sources(args: &RecordArgs, rig: &Rig) -> Result<Vec<LiveSource>> {
     let table = rig.source.clone().unwrap_or_default();
+    let lidar_tcp = match (&args.lidar_tcp, &args.lidar_udp, &args.position_udp) {
+        (Some(a), _, _) => Some(a.clone()),
+        (None, None, None) => table.lidar_tcp.clone(),
+        _ => None,
+    };
+    let mut out = Vec::new();
+    if lidar_tcp.is_none() {
+        out.extend(velodyne_sources(args, &table)?);
+    }
+    device_sources(args, rig, &table, &mut out)?;
+    // Connected last: a sensor serving TCP sends at once, the other
+    // sources are open by then.
+    if let Some(a) = lidar_tcp {
+        out.push(LiveSource {
+            name: "lidar".into(),
+            stream: SessionStream::Ibeo,
+            endpoint: Endpoint::Tcp {
+                connect: parse_ibeo_addr(&a).context("--lidar-tcp")?,
+            },
+            framing: Framing::External(IbeoStreamFramer::framing()),
+        });
+    }
+    Ok(out)
+}
+
+/// The Velodyne data and position sockets.
+fn velodyne_sources(
+    args: &RecordArgs,
+    table: &georef::rig::SourceConfig,
+) -> Result<Vec<LiveSource>> {
     let pick = |cli: &Option<String>, rig: &Option<String>| cli.clone().or_else(|| rig.clone());
     let lidar_spec =
         pick(&args.lidar_udp, &table.lidar_udp).unwrap_or_else(|| "0.0.0.0:2368".to_owned());
@@ -305,7 +401,7 @@ fn sources(args: &RecordArgs, rig: &Rig) -> Result<Vec<LiveSource>> {
     let position_spec =
         pick(&args.position_udp, &table.position_udp).unwrap_or_else(|| "8308".to_owned());
     let position = parse_addr(&position_spec, Some(lidar.ip())).context("--position-udp")?;
-    let mut out = vec![
+    Ok(vec![
         LiveSource {
             name: "lidar".into(),
             stream: SessionStream::VelodyneData,
@@ -328,7 +424,17 @@ fn sources(args: &RecordArgs, rig: &Rig) -> Result<Vec<LiveSource>> {
                 size: Some(vlp16::packet::POSITION_PACKET_SIZE),
             },
         },
-    ];
+    ])
+}
+
+/// The IMU and GNSS sources, when given.
+fn device_sources(
+    args: &RecordArgs,
+    rig: &Rig,
+    table: &georef::rig::SourceConfig,
+    out: &mut Vec<LiveSource>,
+) -> Result<()> {
+    let pick = |cli: &Option<String>, rig: &Option<String>| cli.clone().or_else(|| rig.clone());
     let imu_serial = pick(&args.imu_serial, &table.imu_serial);
     let imu_udp = pick(&args.imu_udp, &table.imu_udp);
     if imu_serial.is_some() || imu_udp.is_some() {
@@ -385,7 +491,7 @@ fn sources(args: &RecordArgs, rig: &Rig) -> Result<Vec<LiveSource>> {
             framing: Framing::Device(protocol),
         });
     }
-    Ok(out)
+    Ok(())
 }
 
 /// One output file being written: a temporary name, renamed when finished.
@@ -593,6 +699,7 @@ pub fn run(args: RecordArgs) -> Result<()> {
     let mut counts: BTreeMap<String, StreamCounts> = BTreeMap::new();
     let mut monitor = PacketStreamMonitor::new(model);
     let mut bad_data_packets = 0u64;
+    let mut lux = LuxCounts::default();
     let mut fix: Option<FixQuality> = None;
     let mut last_status = Instant::now();
     let mut file_bytes_written_before = 0u64;
@@ -633,6 +740,14 @@ pub fn run(args: RecordArgs) -> Result<()> {
                         monitor.observe(p.timestamp_us(), p.return_mode, p.blocks[0].azimuth_cdeg())
                     }
                     Err(_) => bad_data_packets += 1,
+                },
+                SessionStream::Ibeo => match ibeo::Message::parse(&m.data, 0) {
+                    Ok(msg) if msg.data_type() == ibeo::data_type::SCAN => {
+                        lux.scans += 1;
+                        lux.window_scans += 1;
+                    }
+                    Ok(_) => lux.other_messages += 1,
+                    Err(_) => lux.bad_messages += 1,
                 },
                 SessionStream::Sbp | SessionStream::Nmea => {
                     if let Some(q) = fix_of(&m.stream, &m.data) {
@@ -675,6 +790,11 @@ pub fn run(args: RecordArgs) -> Result<()> {
                 start.elapsed().as_secs_f64(),
                 size + file_bytes_written_before,
             );
+            let mut status = status;
+            if lux.any() {
+                status["lux_scans_per_s"] = json!(lux.window_scans as f64 / dt.max(1e-9));
+                lux.window_scans = 0;
+            }
             let status = match (status, live.as_ref()) {
                 (mut s, Some(l)) => {
                     s["georef"] = l.status();
@@ -743,6 +863,12 @@ pub fn run(args: RecordArgs) -> Result<()> {
             "bad_packets": bad_data_packets,
             "rpm": monitor.rpm(),
         },
+        "ibeo": lux.any().then(|| json!({
+            "scans": lux.scans,
+            "scans_per_s": if wall > 0.0 { lux.scans as f64 / wall } else { 0.0 },
+            "other_messages": lux.other_messages,
+            "bad_messages": lux.bad_messages,
+        })),
         "queue_overflows": queue_overflows,
         "sources": source_reports.iter().map(|(n, c)| (n.clone(), json!({
             "messages": c.messages(),
@@ -750,6 +876,7 @@ pub fn run(args: RecordArgs) -> Result<()> {
             "wrong_size_datagrams": c.wrong_size_datagrams.load(Ordering::Relaxed),
             "bad_checksums": c.bad_checksums.load(Ordering::Relaxed),
             "skipped_bytes": c.skipped_bytes.load(Ordering::Relaxed),
+            "rejected_frames": c.rejected_frames.load(Ordering::Relaxed),
             "clock_steps_back": c.clock_steps_back.load(Ordering::Relaxed),
         }))).collect::<serde_json::Map<_, _>>(),
         "gnss_fix": fix.map(FixQuality::name),
@@ -768,6 +895,25 @@ pub fn run(args: RecordArgs) -> Result<()> {
         bail!("a source failed: {}", source_errors.join("; "));
     }
     Ok(())
+}
+
+/// What the writer saw on `/lidar/ibeo`.
+#[derive(Debug, Default)]
+struct LuxCounts {
+    /// Scan data messages (0x2202).
+    scans: u64,
+    /// Scans since the last status line.
+    window_scans: u64,
+    /// Other well-formed Ibeo messages (errors/warnings, vehicle state, ...).
+    other_messages: u64,
+    /// Messages that do not parse (cannot come from the framer; counted anyway).
+    bad_messages: u64,
+}
+
+impl LuxCounts {
+    fn any(&self) -> bool {
+        self.scans + self.other_messages + self.bad_messages > 0
+    }
 }
 
 fn describe(e: &Endpoint) -> String {
@@ -836,14 +982,20 @@ fn status_line(s: &Value) -> String {
                 .map_or("-".to_owned(), |l| format!("{l:.2} s"))
         )
     };
+    let lidar = match s["lux_scans_per_s"].as_f64() {
+        Some(scans) => format!("lux {scans:>5.1} scans/s ({:.0} messages/s)", rate("ibeo")),
+        None => format!(
+            "lidar {:>6.0}/s  pos {:>3.0}/s  rpm {}",
+            rate("velodyne-data"),
+            rate("velodyne-position"),
+            s["rpm"]
+                .as_f64()
+                .map_or("-".to_owned(), |r| format!("{r:.0}")),
+        ),
+    };
     format!(
-        "{:>7.1} s  lidar {:>6.0}/s  pos {:>3.0}/s  rpm {}  imu {:>4.0}/s  gnss {:>3.0}/s fix {}  lost {}  overflows {}  {:.1} MB",
+        "{:>7.1} s  {lidar}  imu {:>4.0}/s  gnss {:>3.0}/s fix {}  lost {}  overflows {}  {:.1} MB",
         s["elapsed_s"].as_f64().unwrap_or(0.0),
-        rate("velodyne-data"),
-        rate("velodyne-position"),
-        s["rpm"]
-            .as_f64()
-            .map_or("-".to_owned(), |r| format!("{r:.0}")),
         rate("mip"),
         rate("sbp") + rate("nmea") + rate("novatel"),
         s["gnss_fix"].as_str().unwrap_or("-"),
@@ -883,12 +1035,26 @@ fn print_summary(s: &Value) {
             .as_f64()
             .map_or("-".to_owned(), |r| format!("{r:.1}"))
     );
+    let lux = &s["ibeo"];
+    if !lux.is_null() {
+        println!(
+            "  ibeo: {} scans ({:.1} scans/s), {} other messages, {} bad",
+            lux["scans"],
+            lux["scans_per_s"].as_f64().unwrap_or(0.0),
+            lux["other_messages"],
+            lux["bad_messages"]
+        );
+    }
     println!("  queue overflows: {}", s["queue_overflows"]);
     if let Some(sources) = s["sources"].as_object() {
         for (k, v) in sources {
             println!(
-                "  source {k}: {} messages, {} wrong-size datagrams, {} bad checksums, {} bytes skipped",
-                v["messages"], v["wrong_size_datagrams"], v["bad_checksums"], v["skipped_bytes"]
+                "  source {k}: {} messages, {} wrong-size datagrams, {} bad checksums, {} rejected frames, {} bytes skipped",
+                v["messages"],
+                v["wrong_size_datagrams"],
+                v["bad_checksums"],
+                v["rejected_frames"],
+                v["skipped_bytes"]
             );
         }
     }

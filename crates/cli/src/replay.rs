@@ -27,6 +27,10 @@ pub struct ReplayArgs {
     /// Where Velodyne position packets go, `HOST:PORT` or `PORT` (on the data host).
     #[arg(long, default_value = "8308")]
     pub position_udp: String,
+    /// Serve the Ibeo LUX stream (`/lidar/ibeo`) on TCP: listen on
+    /// `HOST:PORT` and send to the first client (as the sensor does on port 12002).
+    #[arg(long, value_name = "ADDR")]
+    pub lidar_tcp: Option<String>,
     /// Serial port or pseudo-terminal for the IMU stream, `PATH[@BAUD]`.
     #[arg(long, value_name = "PATH[@BAUD]")]
     pub imu_serial: Option<String>,
@@ -59,6 +63,15 @@ struct Sent {
     messages: u64,
     bytes: u64,
     errors: u64,
+}
+
+/// Listens on `addr` and waits for the first client (as a sensor serving its stream does).
+fn serve_tcp(what: &str, addr: SocketAddr) -> Result<Sink> {
+    let listener = TcpListener::bind(addr).with_context(|| format!("cannot listen on {addr}"))?;
+    eprintln!("replay: waiting for a {what} client on {addr}");
+    let (client, _): (TcpStream, _) = listener.accept()?;
+    client.set_nodelay(true)?;
+    Ok(Sink::Bytes(Box::new(client)))
 }
 
 pub fn run(args: ReplayArgs) -> Result<()> {
@@ -94,16 +107,18 @@ pub fn run(args: ReplayArgs) -> Result<()> {
     };
     let mut gnss = match (&args.gnss_serial, &args.gnss_tcp) {
         (Some(s), _) => Some(serial(s)?),
-        (None, Some(a)) => {
-            let addr = parse_addr(a, None).context("--gnss-tcp")?;
-            let listener =
-                TcpListener::bind(addr).with_context(|| format!("cannot listen on {addr}"))?;
-            eprintln!("replay: waiting for a GNSS client on {addr}");
-            let (client, _): (TcpStream, _) = listener.accept()?;
-            client.set_nodelay(true)?;
-            Some(Sink::Bytes(Box::new(client)))
-        }
+        (None, Some(a)) => Some(serve_tcp(
+            "GNSS",
+            parse_addr(a, None).context("--gnss-tcp")?,
+        )?),
         (None, None) => None,
+    };
+    let mut lux = match &args.lidar_tcp {
+        Some(a) => Some(serve_tcp(
+            "LiDAR",
+            crate::record::parse_ibeo_addr(a).context("--lidar-tcp")?,
+        )?),
+        None => None,
     };
     let mut lidar_sink = udp(lidar)?;
     let mut position_sink = udp(position)?;
@@ -121,6 +136,7 @@ pub fn run(args: ReplayArgs) -> Result<()> {
         let sink = match m.channel.stream {
             SessionStream::VelodyneData => Some(&mut lidar_sink),
             SessionStream::VelodynePosition => Some(&mut position_sink),
+            SessionStream::Ibeo => lux.as_mut(),
             SessionStream::Mip => imu.as_mut(),
             SessionStream::Sbp | SessionStream::Novatel | SessionStream::Nmea => gnss.as_mut(),
             _ => None,
@@ -153,7 +169,10 @@ pub fn run(args: ReplayArgs) -> Result<()> {
             entry.errors += 1;
         }
     }
-    for sink in [imu.as_mut(), gnss.as_mut()].into_iter().flatten() {
+    for sink in [imu.as_mut(), gnss.as_mut(), lux.as_mut()]
+        .into_iter()
+        .flatten()
+    {
         if let Sink::Bytes(w) = sink {
             w.flush()?;
         }

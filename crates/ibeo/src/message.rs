@@ -1,7 +1,7 @@
 //! One Ibeo message: the 24-byte header and the payload it frames, borrowed
 //! from the input, and the typed payloads a LUX sends.
 
-use zerocopy::FromBytes;
+use zerocopy::{FromBytes, IntoBytes};
 
 use crate::error::{Error, Result};
 use crate::ntp::NtpTime;
@@ -98,6 +98,11 @@ impl<'a> Message<'a> {
     /// The raw header.
     pub fn header(&self) -> &'a MessageHeader {
         self.header
+    }
+
+    /// The 24 header bytes as they were in the input (big-endian).
+    pub fn header_bytes(&self) -> &'a [u8] {
+        self.header.as_bytes()
     }
 
     /// The payload (the header's `size` bytes after it).
