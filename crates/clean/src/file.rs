@@ -8,9 +8,10 @@
 //!    the output.
 //! 2. **Neighbours**: each tile with the points of its 8 neighbours within
 //!    the margin is one window; k-NN mean distances and radius counts of
-//!    the tile's own points are answered on its k-d tree, in parallel. A
-//!    radius query is exact when the margin is ≥ the radius (enforced); a
-//!    k-NN answer is exact when the k-th neighbour is nearer than the
+//!    the tile's own points are answered on its sorted-cell grid
+//!    ([`crate::cell_grid::CellGrid`]), in parallel. A radius query is
+//!    exact when the margin is ≥ the radius (enforced); a k-NN answer is
+//!    exact when the k-th neighbour is nearer than the
 //!    window's edge, and the points for which that is not proven are
 //!    counted ([`FilterSummary::statistical_unproven`]).
 //! 3. **Threshold**: mean + n·σ of the mean distances of all points, summed
@@ -20,7 +21,7 @@
 //! 5. **Write**: the input is read again and the kept points (and with
 //!    `--classify` the noise, re-classed) written in their original order.
 //!
-//! Memory: one window and its tree, plus 1 byte per point (verdict), 4
+//! Memory: one window and its grid, plus 1 byte per point (verdict), 4
 //! more with the statistical filter (mean distance), and one entry per
 //! voxel in centroid mode.
 

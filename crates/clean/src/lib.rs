@@ -1,5 +1,5 @@
 //! Cleaning georeferenced point clouds: statistical and radius outlier
-//! removal on a k-d tree, ghost points along the beam (returns far behind a
+//! removal on a sorted-cell grid, ghost points along the beam (returns far behind a
 //! surface that the same laser saw a moment before), voxel decimation, and
 //! range / intensity / time / class selection — in memory
 //! ([`filter_points`], per-point [`Verdict`]s) or on a LAS/LAZ file tile by
@@ -23,6 +23,7 @@
 
 #![deny(unsafe_code, missing_docs)]
 
+pub mod cell_grid;
 pub mod config;
 mod error;
 pub mod file;

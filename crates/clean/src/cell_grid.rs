@@ -1,0 +1,436 @@
+//! Exact neighbour search on a sorted-cell grid: the points of one window
+//! (a tile and its margin) sorted by the Morton key of their cube of
+//! `cell_m` metres, so that each cube — and each cube of 2ᴸ × 2ᴸ × 2ᴸ cubes,
+//! a node of the implicit octree — is a contiguous run of the sorted points.
+//!
+//! A k-nearest query looks at the 3 × 3 × 3 cubes around the query's own
+//! and is answered there when its k-th distance is shorter than the
+//! distance to the faces of that block (proven: no point outside is
+//! nearer); otherwise (sparse points, outliers) a best-first descent of the
+//! octree answers it. Distances are squared Euclidean in f64 on the
+//! coordinates as given, `dx·dx + dy·dy + dz·dz`, so a query's answer is the
+//! same bit for bit whatever window it is asked in.
+
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+
+/// Bits of a cube coordinate per axis in the 63-bit Morton key.
+const AXIS_BITS: u32 = 21;
+
+/// Points per octree node below which the descent scans the node.
+const LEAF_POINTS: usize = 24;
+
+/// Cubes are sized for about this many points each (on a surface).
+const POINTS_PER_CELL: f64 = 8.0;
+
+/// A window's points sorted cube by cube, for exact k-nearest and
+/// fixed-radius queries.
+///
+/// ```
+/// use clean::cell_grid::CellGrid;
+/// let pts: Vec<[f64; 3]> = (0..100).map(|i| [(i % 10) as f64, (i / 10) as f64, 0.0]).collect();
+/// let grid = CellGrid::new(&pts).unwrap();
+/// // The 4 nearest squared distances of the corner point (0, 0): 1, 1, 2, 4.
+/// let answers = grid.neighbours(1, 4, None, |_, d2, _| d2.to_vec());
+/// assert_eq!(answers[0], vec![1.0, 1.0, 2.0, 4.0]);
+/// ```
+#[derive(Debug, Clone)]
+pub struct CellGrid {
+    /// Edge of a cube, metres.
+    cell_m: f64,
+    /// Lowest corner of cube (0, 0, 0): the window's minimum, metres.
+    origin: [f64; 3],
+    /// Cubes per axis (highest cube coordinate + 1).
+    cells: [u64; 3],
+    /// Octree levels above the cubes: one node (key prefix 0) holds all.
+    top_level: u32,
+    /// Slack on every proof of absence, metres (rounding of cube indices).
+    slack_m: f64,
+    /// Morton key of each sorted point's cube, ascending.
+    keys: Vec<u64>,
+    /// Positions in cube order, metres.
+    positions: Vec<[f64; 3]>,
+    /// Index in the window of each sorted point.
+    original: Vec<u32>,
+    /// Start in the sorted points of each occupied cube, and the end.
+    cell_starts: Vec<u32>,
+}
+
+/// The `k` smallest squared distances seen so far, ascending (m²).
+struct Nearest {
+    k: usize,
+    d2: Vec<f64>,
+}
+
+impl Nearest {
+    fn new(k: usize) -> Nearest {
+        Nearest {
+            k,
+            d2: Vec::with_capacity(k + 1),
+        }
+    }
+
+    /// The bound a candidate must beat: the k-th distance once full, m².
+    fn bound(&self) -> f64 {
+        if self.d2.len() == self.k {
+            self.d2[self.k - 1]
+        } else {
+            f64::INFINITY
+        }
+    }
+
+    fn offer(&mut self, d2: f64) {
+        if d2 >= self.bound() {
+            return;
+        }
+        if self.d2.len() == self.k {
+            self.d2.pop();
+        }
+        let at = self.d2.partition_point(|&x| x <= d2);
+        self.d2.insert(at, d2);
+    }
+}
+
+fn squared_distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+    dx * dx + dy * dy + dz * dz
+}
+
+fn spread(v: u64) -> u64 {
+    let mut x = v & 0x1f_ffff;
+    x = (x | x << 32) & 0x1f_0000_0000_ffff;
+    x = (x | x << 16) & 0x1f_0000_ff00_00ff;
+    x = (x | x << 8) & 0x100f_00f0_0f00_f00f;
+    x = (x | x << 4) & 0x10c3_0c30_c30c_30c3;
+    x = (x | x << 2) & 0x1249_2492_4924_9249;
+    x
+}
+
+fn compact(v: u64) -> u64 {
+    let mut x = v & 0x1249_2492_4924_9249;
+    x = (x | x >> 2) & 0x10c3_0c30_c30c_30c3;
+    x = (x | x >> 4) & 0x100f_00f0_0f00_f00f;
+    x = (x | x >> 8) & 0x1f_0000_ff00_00ff;
+    x = (x | x >> 16) & 0x1f_0000_0000_ffff;
+    x = (x | x >> 32) & 0x1f_ffff;
+    x
+}
+
+fn morton(c: [u64; 3]) -> u64 {
+    spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2
+}
+
+fn demorton(key: u64) -> [u64; 3] {
+    [compact(key), compact(key >> 1), compact(key >> 2)]
+}
+
+impl CellGrid {
+    /// Sorts `points` (metres, finite) into cubes sized from their density:
+    /// about eight points per cube on a surface.
+    pub fn new(points: &[[f64; 3]]) -> Result<CellGrid> {
+        if points.len() as u64 > u64::from(u32::MAX) {
+            return Err(Error::InvalidOption {
+                name: "tile",
+                message: format!(
+                    "{} points in one tile, more than {}",
+                    points.len(),
+                    u32::MAX
+                ),
+            });
+        }
+        let mut min = [f64::INFINITY; 3];
+        let mut max = [f64::NEG_INFINITY; 3];
+        for p in points {
+            for a in 0..3 {
+                min[a] = min[a].min(p[a]);
+                max[a] = max[a].max(p[a]);
+            }
+        }
+        if points.is_empty() {
+            (min, max) = ([0.0; 3], [0.0; 3]);
+        }
+        let extent = [0, 1, 2].map(|a| max[a] - min[a]);
+        // Surfaces: the largest face of the box holds the points.
+        let area = (extent[0] * extent[1])
+            .max(extent[0] * extent[2])
+            .max(extent[1] * extent[2]);
+        let n = points.len().max(1) as f64;
+        let mut cell_m = (area * POINTS_PER_CELL / n).sqrt();
+        let mut grid = CellGrid::sorted(points, min, extent, cell_m);
+        // One correction when the points are not spread as a surface over
+        // the box (walls in a street, a cloud along a line): rescale by the
+        // occupancy measured.
+        let occupied = grid.cell_starts.len().saturating_sub(1).max(1) as f64;
+        let per_cell = n / occupied;
+        if !(POINTS_PER_CELL / 2.0..=POINTS_PER_CELL * 2.0).contains(&per_cell) {
+            cell_m *= (POINTS_PER_CELL / per_cell).sqrt();
+            grid = CellGrid::sorted(points, min, extent, cell_m);
+        }
+        Ok(grid)
+    }
+
+    fn sorted(points: &[[f64; 3]], origin: [f64; 3], extent: [f64; 3], cell_m: f64) -> CellGrid {
+        let widest = extent[0].max(extent[1]).max(extent[2]);
+        let limit = ((1u64 << AXIS_BITS) - 2) as f64;
+        let mut cell_m = cell_m;
+        if !(cell_m.is_finite() && cell_m > 0.0) {
+            cell_m = if widest > 0.0 { widest } else { 1.0 };
+        }
+        cell_m = cell_m.max(widest / limit).max(f64::MIN_POSITIVE);
+        let cube = |p: &[f64; 3]| {
+            [0, 1, 2]
+                .map(|a| (((p[a] - origin[a]) / cell_m).floor().max(0.0) as u64).min(limit as u64))
+        };
+        let mut order: Vec<(u64, u32)> = points
+            .par_iter()
+            .enumerate()
+            .map(|(i, p)| (morton(cube(p)), i as u32))
+            .collect();
+        order.par_sort_unstable();
+        let mut cells = [1u64; 3];
+        for p in points {
+            let c = cube(p);
+            for a in 0..3 {
+                cells[a] = cells[a].max(c[a] + 1);
+            }
+        }
+        let widest_cells = cells[0].max(cells[1]).max(cells[2]);
+        let top_level = 64 - (widest_cells - 1).leading_zeros();
+        let mut cell_starts = Vec::new();
+        for (at, w) in order.iter().enumerate() {
+            if at == 0 || order[at - 1].0 != w.0 {
+                cell_starts.push(at as u32);
+            }
+        }
+        cell_starts.push(order.len() as u32);
+        let magnitude = origin
+            .iter()
+            .zip(&extent)
+            .map(|(o, e)| o.abs() + e)
+            .fold(1.0, f64::max);
+        CellGrid {
+            cell_m,
+            origin,
+            cells,
+            top_level,
+            slack_m: cell_m * 1e-6 + magnitude * 1e-12,
+            keys: order.iter().map(|w| w.0).collect(),
+            positions: order.iter().map(|w| points[w.1 as usize]).collect(),
+            original: order.iter().map(|w| w.1).collect(),
+            cell_starts,
+        }
+    }
+
+    /// Edge of a cube, metres.
+    pub fn cell_m(&self) -> f64 {
+        self.cell_m
+    }
+
+    /// The sorted points in the octree node of `level` with key prefix `prefix`.
+    fn node(&self, level: u32, prefix: u64) -> std::ops::Range<usize> {
+        let shift = 3 * level;
+        let lo = self.keys.partition_point(|&k| k >> shift < prefix);
+        let hi = lo + self.keys[lo..].partition_point(|&k| k >> shift == prefix);
+        lo..hi
+    }
+
+    /// The distance from `q` to the faces of the 3 × 3 × 3 block of nodes
+    /// of `level` around node `centre` (node coordinates) beyond which
+    /// points may lie, metres, less the slack (∞ where the block reaches
+    /// the grid's end on every side).
+    fn clearance(&self, level: u32, centre: [u64; 3], q: &[f64; 3]) -> f64 {
+        let node_m = self.cell_m * (1u64 << level) as f64;
+        let mut clearance = f64::INFINITY;
+        for a in 0..3 {
+            if centre[a] > 0 {
+                let face = self.origin[a] + (centre[a] - 1) as f64 * node_m;
+                clearance = clearance.min(q[a] - face);
+            }
+            if centre[a] + 2 < self.cells[a].div_ceil(1 << level) {
+                let face = self.origin[a] + (centre[a] + 2) as f64 * node_m;
+                clearance = clearance.min(face - q[a]);
+            }
+        }
+        (clearance - self.slack_m).max(0.0)
+    }
+
+    /// The sorted points of the non-empty nodes of `level` in the
+    /// 3 × 3 × 3 block around node `centre` (node coordinates).
+    fn block(&self, level: u32, centre: [u64; 3], ranges: &mut Vec<std::ops::Range<usize>>) {
+        ranges.clear();
+        let span = [0, 1, 2].map(|a| self.cells[a].div_ceil(1 << level));
+        for z in centre[2].saturating_sub(1)..=(centre[2] + 1).min(span[2] - 1) {
+            for y in centre[1].saturating_sub(1)..=(centre[1] + 1).min(span[1] - 1) {
+                for x in centre[0].saturating_sub(1)..=(centre[0] + 1).min(span[0] - 1) {
+                    let r = self.node(level, morton([x, y, z]));
+                    if !r.is_empty() {
+                        ranges.push(r);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Squared distance from `q` to the box of an octree node, less the slack, m².
+    fn node_distance2(&self, level: u32, prefix: u64, q: &[f64; 3]) -> f64 {
+        let c = demorton(prefix);
+        let node_m = self.cell_m * (1u64 << level) as f64;
+        let mut d2 = 0.0;
+        for a in 0..3 {
+            let lo = self.origin[a] + c[a] as f64 * node_m - self.slack_m;
+            let hi = lo + node_m + 2.0 * self.slack_m;
+            let d = (lo - q[a]).max(q[a] - hi).max(0.0);
+            d2 += d * d;
+        }
+        d2
+    }
+
+    /// Best-first descent of the octree from node (`level`, `prefix`) over
+    /// its sorted points `range`, skipping sorted point `skip`.
+    fn descend(
+        &self,
+        q: &[f64; 3],
+        skip: usize,
+        level: u32,
+        prefix: u64,
+        range: std::ops::Range<usize>,
+        nearest: &mut Nearest,
+    ) {
+        if level == 0 || range.len() <= LEAF_POINTS {
+            for i in range {
+                if i != skip {
+                    nearest.offer(squared_distance(q, &self.positions[i]));
+                }
+            }
+            return;
+        }
+        let shift = 3 * (level - 1);
+        let mut children: [(f64, u64, usize, usize); 8] = [(0.0, 0, 0, 0); 8];
+        let mut n = 0;
+        let mut lo = range.start;
+        for child in 0..8 {
+            let cp = prefix << 3 | child;
+            let hi = lo + self.keys[lo..range.end].partition_point(|&k| k >> shift <= cp);
+            if hi > lo {
+                children[n] = (self.node_distance2(level - 1, cp, q), cp, lo, hi);
+                n += 1;
+            }
+            lo = hi;
+        }
+        let children = &mut children[..n];
+        children.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+        for &(d2, cp, lo, hi) in children.iter() {
+            if d2 > nearest.bound() {
+                break;
+            }
+            self.descend(q, skip, level - 1, cp, lo..hi, nearest);
+        }
+    }
+
+    /// Answers, for each of the window's first `queries` points, `answer(index,
+    /// d2, within)` with `d2` its `k` smallest squared distances to the other
+    /// points of the window, ascending, m² (fewer when the window holds
+    /// fewer), and `within` the number of other points within `radius_m`
+    /// (inclusive; 0 without a radius). Exact; in parallel over cubes.
+    pub fn neighbours<T, F>(
+        &self,
+        queries: usize,
+        k: usize,
+        radius_m: Option<f64>,
+        answer: F,
+    ) -> Vec<T>
+    where
+        T: Send + Default + Clone,
+        F: Fn(usize, &[f64], usize) -> T + Sync,
+    {
+        let queries = queries.min(self.positions.len());
+        // The octree level whose 3 × 3 × 3 block holds every point within
+        // the radius of a query in its centre node.
+        let radius = radius_m.map(|r| {
+            let mut level = 0;
+            while level < self.top_level && self.cell_m * (1u64 << level) as f64 - self.slack_m < r
+            {
+                level += 1;
+            }
+            (level, r * r)
+        });
+        let mut sorted_answers = vec![T::default(); self.positions.len()];
+        let mut per_cell: Vec<(usize, &mut [T])> = Vec::with_capacity(self.cell_starts.len());
+        let mut rest = sorted_answers.as_mut_slice();
+        for w in self.cell_starts.windows(2) {
+            let (cell, tail) = rest.split_at_mut((w[1] - w[0]) as usize);
+            per_cell.push((w[0] as usize, cell));
+            rest = tail;
+        }
+        per_cell.into_par_iter().with_min_len(64).for_each_init(
+            || {
+                (
+                    Nearest::new(k),
+                    Vec::with_capacity(27),
+                    Vec::with_capacity(27),
+                )
+            },
+            |(nearest, block, radius_block), (start, out)| {
+                if !self.original[start..start + out.len()]
+                    .iter()
+                    .any(|&o| (o as usize) < queries)
+                {
+                    return;
+                }
+                let cube = demorton(self.keys[start]);
+                // The cube's own block, and the radius level's block, are
+                // the same for every point of the cube (clearances differ).
+                self.block(0, cube, block);
+                if let Some((level, _)) = radius {
+                    self.block(level, cube.map(|c| c >> level), radius_block);
+                }
+                for (at, slot) in out.iter_mut().enumerate() {
+                    let j = start + at;
+                    let original = self.original[j] as usize;
+                    if original >= queries {
+                        continue;
+                    }
+                    let q = &self.positions[j];
+                    nearest.d2.clear();
+                    if k > 0 {
+                        let clearance = self.clearance(0, cube, q);
+                        for r in block.iter() {
+                            for i in r.clone() {
+                                if i != j {
+                                    nearest.offer(squared_distance(q, &self.positions[i]));
+                                }
+                            }
+                        }
+                        let proven = if nearest.d2.len() == k {
+                            nearest.bound() <= clearance * clearance
+                        } else {
+                            clearance == f64::INFINITY
+                        };
+                        if !proven {
+                            nearest.d2.clear();
+                            self.descend(q, j, self.top_level, 0, 0..self.positions.len(), nearest);
+                        }
+                    }
+                    let within = match radius {
+                        Some((_, r2)) => radius_block
+                            .iter()
+                            .flat_map(|r| r.clone())
+                            .filter(|&i| i != j && squared_distance(q, &self.positions[i]) <= r2)
+                            .count(),
+                        None => 0,
+                    };
+                    *slot = answer(original, &nearest.d2, within);
+                }
+            },
+        );
+        let mut answers = vec![T::default(); queries];
+        for (j, a) in sorted_answers.into_iter().enumerate() {
+            let o = self.original[j] as usize;
+            if o < queries {
+                answers[o] = a;
+            }
+        }
+        answers
+    }
+}

@@ -1,0 +1,149 @@
+//! The sorted-cell grid's neighbour search returns exactly what a
+//! brute-force search over all pairs returns — the k smallest squared
+//! distances, ties included, and the counts within a radius — on random
+//! clouds and on LiDAR-like ones (rings on a ground plane, walls, a few
+//! points floating far from everything).
+
+use clean::cell_grid::CellGrid;
+
+/// A deterministic pseudo-random sequence in [0, 1).
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+fn squared_distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+    dx * dx + dy * dy + dz * dz
+}
+
+/// The `k` smallest squared distances from point `i` to the others, and
+/// how many others lie within `radius_m` (inclusive), over all pairs.
+fn brute_force(points: &[[f64; 3]], i: usize, k: usize, radius_m: f64) -> (Vec<f64>, usize) {
+    let mut d2: Vec<f64> = (0..points.len())
+        .filter(|&j| j != i)
+        .map(|j| squared_distance(&points[i], &points[j]))
+        .collect();
+    d2.sort_by(f64::total_cmp);
+    let within = d2.iter().filter(|&&d| d <= radius_m * radius_m).count();
+    d2.truncate(k);
+    (d2, within)
+}
+
+/// Asserts the grid's answers for the first `queries` points equal brute force.
+fn assert_exact(name: &str, points: &[[f64; 3]], queries: usize, k: usize, radius_m: f64) {
+    let grid = CellGrid::new(points).unwrap();
+    let got = grid.neighbours(queries, k, Some(radius_m), |i, d2, within| {
+        (i, d2.to_vec(), within)
+    });
+    assert_eq!(got.len(), queries);
+    for (i, (index, d2, within)) in got.into_iter().enumerate() {
+        let (want_d2, want_within) = brute_force(points, i, k, radius_m);
+        assert_eq!(index, i, "{name}: answer {i} is for point {index}");
+        assert_eq!(d2, want_d2, "{name}: k = {k}, point {i} {:?}", points[i]);
+        assert_eq!(within, want_within, "{name}: r = {radius_m}, point {i}");
+    }
+}
+
+/// Uniform in a 4 m × 3 m × 2 m box, coordinates on a 1 cm lattice so that
+/// many distances tie, some points repeated exactly.
+fn random_cloud(n: usize) -> Vec<[f64; 3]> {
+    let mut rng = Lcg(11);
+    let mut pts: Vec<[f64; 3]> = (0..n)
+        .map(|_| [4.0, 3.0, 2.0].map(|e: f64| (rng.next() * e * 100.0).floor() / 100.0 + 1000.0))
+        .collect();
+    for i in (0..n).step_by(37) {
+        let j = (i * 7 + 3) % n;
+        pts[j] = pts[i];
+    }
+    pts
+}
+
+/// A VLP-16-like scan at 1.8 m above flat ground, between two walls 6 m to
+/// either side, coordinates rounded to 1 mm (as in LAS), in a UTM-like
+/// frame; plus points floating far above and beside the scene.
+fn lidar_cloud() -> Vec<[f64; 3]> {
+    let origin = [500_000.0, 5_400_000.0, 300.0];
+    let mut pts = Vec::new();
+    for ring in 0..16 {
+        let elevation = (-15.0 + 2.0 * ring as f64).to_radians();
+        for step in 0..400 {
+            let azimuth = (step as f64 * 0.9).to_radians();
+            let dir = [
+                elevation.cos() * azimuth.cos(),
+                elevation.cos() * azimuth.sin(),
+                elevation.sin(),
+            ];
+            // First surface hit: ground (z = -1.8) or a wall (y = ±6).
+            let mut t = f64::INFINITY;
+            if dir[2] < 0.0 {
+                t = t.min(-1.8 / dir[2]);
+            }
+            if dir[1].abs() > 1e-9 {
+                t = t.min(6.0 / dir[1].abs());
+            }
+            if !t.is_finite() || t > 60.0 {
+                continue;
+            }
+            pts.push([0, 1, 2].map(|a| ((origin[a] + t * dir[a]) * 1000.0).round() / 1000.0));
+        }
+    }
+    for i in 0..12 {
+        let f = i as f64;
+        pts.push([
+            origin[0] + f * 3.0 - 15.0,
+            origin[1] + 0.5 * f,
+            origin[2] + 7.0 + f,
+        ]);
+    }
+    pts.push([origin[0] + 200.0, origin[1] - 100.0, origin[2]]);
+    pts
+}
+
+#[test]
+fn k_nearest_equal_brute_force_on_a_random_cloud_with_ties() {
+    let pts = random_cloud(3000);
+    for k in [1, 8, 30] {
+        assert_exact("random", &pts, pts.len(), k, 0.15);
+    }
+}
+
+#[test]
+fn k_nearest_equal_brute_force_on_rings_walls_and_floating_points() {
+    let pts = lidar_cloud();
+    assert!(pts.len() > 5000, "{} points", pts.len());
+    for k in [1, 8, 16] {
+        assert_exact("lidar", &pts, pts.len(), k, 0.3);
+    }
+    // A core followed by a margin: only the core is asked, the margin
+    // still counts as neighbours.
+    assert_exact("lidar core", &pts, pts.len() / 3, 8, 1.0);
+}
+
+#[test]
+fn fewer_points_than_k_gives_all_of_them() {
+    let pts = [
+        [0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0],
+        [0.0, 2.0, 0.0],
+        [0.0, 0.0, 0.0],
+    ];
+    assert_exact("tiny", &pts, pts.len(), 8, 1.0);
+    let grid = CellGrid::new(&pts).unwrap();
+    let d2 = grid.neighbours(1, 8, None, |_, d2, _| d2.to_vec());
+    assert_eq!(d2[0], vec![0.0, 1.0, 4.0]);
+    // One point alone, and none at all.
+    assert_exact("alone", &pts[..1], 1, 8, 1.0);
+    assert!(
+        CellGrid::new(&[])
+            .unwrap()
+            .neighbours(0, 8, None, |_, _, _| ())
+            .is_empty()
+    );
+}
