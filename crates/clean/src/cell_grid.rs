@@ -53,8 +53,17 @@ pub struct CellGrid {
     positions: Vec<[f64; 3]>,
     /// Index in the window of each sorted point.
     original: Vec<u32>,
+    /// Morton key of each occupied cube, ascending.
+    cell_keys: Vec<u64>,
     /// Start in the sorted points of each occupied cube, and the end.
     cell_starts: Vec<u32>,
+}
+
+/// A node of a 3 × 3 × 3 block: its sorted points and node coordinates.
+#[derive(Debug, Clone)]
+struct BlockNode {
+    points: std::ops::Range<usize>,
+    corner: [u64; 3],
 }
 
 /// The `k` smallest squared distances seen so far, ascending (m²).
@@ -87,8 +96,14 @@ impl Nearest {
         if self.d2.len() == self.k {
             self.d2.pop();
         }
-        let at = self.d2.partition_point(|&x| x <= d2);
-        self.d2.insert(at, d2);
+        // Insertion from the end: k is small, no memmove call.
+        self.d2.push(d2);
+        let mut at = self.d2.len() - 1;
+        while at > 0 && self.d2[at - 1] > d2 {
+            self.d2[at] = self.d2[at - 1];
+            at -= 1;
+        }
+        self.d2[at] = d2;
     }
 }
 
@@ -197,9 +212,10 @@ impl CellGrid {
         }
         let widest_cells = cells[0].max(cells[1]).max(cells[2]);
         let top_level = 64 - (widest_cells - 1).leading_zeros();
-        let mut cell_starts = Vec::new();
+        let (mut cell_keys, mut cell_starts) = (Vec::new(), Vec::new());
         for (at, w) in order.iter().enumerate() {
             if at == 0 || order[at - 1].0 != w.0 {
+                cell_keys.push(w.0);
                 cell_starts.push(at as u32);
             }
         }
@@ -218,6 +234,7 @@ impl CellGrid {
             keys: order.iter().map(|w| w.0).collect(),
             positions: order.iter().map(|w| points[w.1 as usize]).collect(),
             original: order.iter().map(|w| w.1).collect(),
+            cell_keys,
             cell_starts,
         }
     }
@@ -229,6 +246,16 @@ impl CellGrid {
 
     /// The sorted points in the octree node of `level` with key prefix `prefix`.
     fn node(&self, level: u32, prefix: u64) -> std::ops::Range<usize> {
+        if level == 0 {
+            // One cube: its entry in the table of occupied cubes.
+            let at = self.cell_keys.partition_point(|&k| k < prefix);
+            return match self.cell_keys.get(at) {
+                Some(&k) if k == prefix => {
+                    self.cell_starts[at] as usize..self.cell_starts[at + 1] as usize
+                }
+                _ => 0..0,
+            };
+        }
         let shift = 3 * level;
         let lo = self.keys.partition_point(|&k| k >> shift < prefix);
         let hi = lo + self.keys[lo..].partition_point(|&k| k >> shift == prefix);
@@ -255,26 +282,32 @@ impl CellGrid {
         (clearance - self.slack_m).max(0.0)
     }
 
-    /// The sorted points of the non-empty nodes of `level` in the
-    /// 3 × 3 × 3 block around node `centre` (node coordinates).
-    fn block(&self, level: u32, centre: [u64; 3], ranges: &mut Vec<std::ops::Range<usize>>) {
-        ranges.clear();
+    /// The non-empty nodes of `level` in the 3 × 3 × 3 block around node
+    /// `centre` (node coordinates), the centre first.
+    fn block(&self, level: u32, centre: [u64; 3], nodes: &mut Vec<BlockNode>) {
+        nodes.clear();
         let span = [0, 1, 2].map(|a| self.cells[a].div_ceil(1 << level));
+        let mut push = |c: [u64; 3]| {
+            let points = self.node(level, morton(c));
+            if !points.is_empty() {
+                nodes.push(BlockNode { points, corner: c });
+            }
+        };
+        push(centre);
         for z in centre[2].saturating_sub(1)..=(centre[2] + 1).min(span[2] - 1) {
             for y in centre[1].saturating_sub(1)..=(centre[1] + 1).min(span[1] - 1) {
                 for x in centre[0].saturating_sub(1)..=(centre[0] + 1).min(span[0] - 1) {
-                    let r = self.node(level, morton([x, y, z]));
-                    if !r.is_empty() {
-                        ranges.push(r);
+                    if [x, y, z] != centre {
+                        push([x, y, z]);
                     }
                 }
             }
         }
     }
 
-    /// Squared distance from `q` to the box of an octree node, less the slack, m².
-    fn node_distance2(&self, level: u32, prefix: u64, q: &[f64; 3]) -> f64 {
-        let c = demorton(prefix);
+    /// Squared distance from `q` to the box of the node of `level` at node
+    /// coordinates `c`, the box widened by the slack, m².
+    fn box_distance2(&self, level: u32, c: [u64; 3], q: &[f64; 3]) -> f64 {
         let node_m = self.cell_m * (1u64 << level) as f64;
         let mut d2 = 0.0;
         for a in 0..3 {
@@ -284,6 +317,11 @@ impl CellGrid {
             d2 += d * d;
         }
         d2
+    }
+
+    /// Squared distance from `q` to the box of an octree node, widened by the slack, m².
+    fn node_distance2(&self, level: u32, prefix: u64, q: &[f64; 3]) -> f64 {
+        self.box_distance2(level, demorton(prefix), q)
     }
 
     /// Best-first descent of the octree from node (`level`, `prefix`) over
@@ -395,8 +433,15 @@ impl CellGrid {
                     nearest.d2.clear();
                     if k > 0 {
                         let clearance = self.clearance(0, cube, q);
-                        for r in block.iter() {
-                            for i in r.clone() {
+                        for node in block.iter() {
+                            // Whole cubes farther than the k-th distance
+                            // so far cannot hold a nearer point.
+                            if node.corner != cube
+                                && self.box_distance2(0, node.corner, q) > nearest.bound()
+                            {
+                                continue;
+                            }
+                            for i in node.points.clone() {
                                 if i != j {
                                     nearest.offer(squared_distance(q, &self.positions[i]));
                                 }
@@ -413,9 +458,10 @@ impl CellGrid {
                         }
                     }
                     let within = match radius {
-                        Some((_, r2)) => radius_block
+                        Some((level, r2)) => radius_block
                             .iter()
-                            .flat_map(|r| r.clone())
+                            .filter(|node| self.box_distance2(level, node.corner, q) <= r2)
+                            .flat_map(|node| node.points.clone())
                             .filter(|&i| i != j && squared_distance(q, &self.positions[i]) <= r2)
                             .count(),
                         None => 0,

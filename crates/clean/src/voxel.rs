@@ -1,7 +1,7 @@
 //! Voxel decimation: one point per cube of the grid aligned on multiples
 //! of the voxel size.
 
-use std::collections::HashMap;
+use rayon::prelude::*;
 
 use crate::config::{VoxelConfig, VoxelMode};
 
@@ -32,61 +32,52 @@ pub struct VoxelPick {
 /// assert!((picks[0].centroid.unwrap()[0] - 0.2).abs() < 1e-12);
 /// ```
 pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPick> {
-    // Voxel → (first index, sum, count, position in `points` of the first).
-    let mut voxels: HashMap<[i64; 3], (usize, [f64; 3], u64)> = HashMap::new();
-    let mut order: Vec<[i64; 3]> = Vec::new();
-    for (at, (_, p)) in points.iter().enumerate() {
-        let key = voxel_key(p, config.size_m);
-        let e = voxels.entry(key).or_insert_with(|| {
-            order.push(key);
-            (at, [0.0; 3], 0)
-        });
-        for a in 0..3 {
-            e.1[a] += p[a];
-        }
-        e.2 += 1;
-    }
-    let centroid_of = |sum: [f64; 3], n: u64| sum.map(|s| s / n as f64);
-    let mut picks: Vec<VoxelPick> = match config.mode {
-        VoxelMode::First => order
-            .iter()
-            .map(|k| VoxelPick {
-                index: points[voxels[k].0].0,
-                centroid: None,
-            })
-            .collect(),
-        VoxelMode::Centroid => order
-            .iter()
-            .map(|k| {
-                let (first, sum, n) = voxels[k];
-                VoxelPick {
-                    index: points[first].0,
-                    centroid: Some(centroid_of(sum, n)),
-                }
-            })
-            .collect(),
-        VoxelMode::Nearest => {
-            // Voxel → (best index, best squared distance).
-            let mut best: HashMap<[i64; 3], (u64, f64)> = HashMap::with_capacity(voxels.len());
-            for (index, p) in points {
-                let key = voxel_key(p, config.size_m);
-                let (_, sum, n) = voxels[&key];
-                let c = centroid_of(sum, n);
-                let d = (0..3).map(|a| (p[a] - c[a]).powi(2)).sum::<f64>();
-                let e = best.entry(key).or_insert((*index, d));
-                if d < e.1 {
-                    *e = (*index, d);
+    // (voxel, position in `points`), sorted: each voxel's points form a
+    // run, in input order (parallel sort; no hashing).
+    let mut keyed: Vec<([i64; 3], usize)> = points
+        .par_iter()
+        .enumerate()
+        .map(|(at, (_, p))| (voxel_key(p, config.size_m), at))
+        .collect();
+    keyed.par_sort_unstable();
+    let mut picks: Vec<VoxelPick> = keyed
+        .chunk_by(|a, b| a.0 == b.0)
+        .map(|run| {
+            let first = points[run[0].1].0;
+            if config.mode == VoxelMode::First {
+                return VoxelPick {
+                    index: first,
+                    centroid: None,
+                };
+            }
+            let mut sum = [0.0; 3];
+            for &(_, at) in run {
+                for a in 0..3 {
+                    sum[a] += points[at].1[a];
                 }
             }
-            order
-                .iter()
-                .map(|k| VoxelPick {
-                    index: best[k].0,
-                    centroid: None,
-                })
-                .collect()
-        }
-    };
-    picks.sort_by_key(|p| p.index);
+            let centroid = sum.map(|s| s / run.len() as f64);
+            if config.mode == VoxelMode::Centroid {
+                return VoxelPick {
+                    index: first,
+                    centroid: Some(centroid),
+                };
+            }
+            // The point nearest the centroid, the first of equals.
+            let mut best = (first, f64::INFINITY);
+            for &(_, at) in run {
+                let (index, p) = points[at];
+                let d = (0..3).map(|a| (p[a] - centroid[a]).powi(2)).sum::<f64>();
+                if d < best.1 {
+                    best = (index, d);
+                }
+            }
+            VoxelPick {
+                index: best.0,
+                centroid: None,
+            }
+        })
+        .collect();
+    picks.par_sort_unstable_by_key(|p| p.index);
     picks
 }
