@@ -32,7 +32,7 @@ const POINTS_PER_CELL: f64 = 8.0;
 /// let pts: Vec<[f64; 3]> = (0..100).map(|i| [(i % 10) as f64, (i / 10) as f64, 0.0]).collect();
 /// let grid = CellGrid::new(&pts).unwrap();
 /// // The 4 nearest squared distances of the corner point (0, 0): 1, 1, 2, 4.
-/// let answers = grid.neighbours(1, 4, None, |_, d2, _| d2.to_vec());
+/// let answers = grid.neighbours(1, 4, None, |_, _, d2, _| d2.to_vec());
 /// assert_eq!(answers[0], vec![1.0, 1.0, 2.0, 4.0]);
 /// ```
 #[derive(Debug, Clone)]
@@ -367,7 +367,7 @@ impl CellGrid {
     }
 
     /// Answers, for each of the window's first `queries` points, `answer(index,
-    /// d2, within)` with `d2` its `k` smallest squared distances to the other
+    /// position, d2, within)` with `d2` its `k` smallest squared distances to the other
     /// points of the window, ascending, m² (fewer when the window holds
     /// fewer), and `within` the number of other points within `radius_m`
     /// (inclusive; 0 without a radius). Exact; in parallel over cubes.
@@ -380,7 +380,7 @@ impl CellGrid {
     ) -> Vec<T>
     where
         T: Send + Default + Clone,
-        F: Fn(usize, &[f64], usize) -> T + Sync,
+        F: Fn(usize, &[f64; 3], &[f64], usize) -> T + Sync,
     {
         let queries = queries.min(self.positions.len());
         // The octree level whose 3 × 3 × 3 block holds every point within
@@ -466,7 +466,7 @@ impl CellGrid {
                             .count(),
                         None => 0,
                     };
-                    *slot = answer(original, &nearest.d2, within);
+                    *slot = answer(original, q, &nearest.d2, within);
                 }
             },
         );

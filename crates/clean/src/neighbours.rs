@@ -60,8 +60,7 @@ pub fn neighbour_answers(
     }
     let grid = CellGrid::new(window)?;
     let k = statistical.map_or(0, |s| s.k);
-    let answers = grid.neighbours(core, k, radius.map(|r| r.radius_m), |i, d2, within| {
-        let p = &window[i];
+    let answers = grid.neighbours(core, k, radius.map(|r| r.radius_m), |_, p, d2, within| {
         let (mut mean, mut unproven) = (f32::NAN, false);
         if statistical.is_some() {
             let mut sum = 0.0f64;

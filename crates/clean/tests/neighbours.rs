@@ -39,7 +39,8 @@ fn brute_force(points: &[[f64; 3]], i: usize, k: usize, radius_m: f64) -> (Vec<f
 /// Asserts the grid's answers for the first `queries` points equal brute force.
 fn assert_exact(name: &str, points: &[[f64; 3]], queries: usize, k: usize, radius_m: f64) {
     let grid = CellGrid::new(points).unwrap();
-    let got = grid.neighbours(queries, k, Some(radius_m), |i, d2, within| {
+    let got = grid.neighbours(queries, k, Some(radius_m), |i, p, d2, within| {
+        assert_eq!(p, &points[i]);
         (i, d2.to_vec(), within)
     });
     assert_eq!(got.len(), queries);
@@ -136,14 +137,14 @@ fn fewer_points_than_k_gives_all_of_them() {
     ];
     assert_exact("tiny", &pts, pts.len(), 8, 1.0);
     let grid = CellGrid::new(&pts).unwrap();
-    let d2 = grid.neighbours(1, 8, None, |_, d2, _| d2.to_vec());
+    let d2 = grid.neighbours(1, 8, None, |_, _, d2, _| d2.to_vec());
     assert_eq!(d2[0], vec![0.0, 1.0, 4.0]);
     // One point alone, and none at all.
     assert_exact("alone", &pts[..1], 1, 8, 1.0);
     assert!(
         CellGrid::new(&[])
             .unwrap()
-            .neighbours(0, 8, None, |_, _, _| ())
+            .neighbours(0, 8, None, |_, _, _, _| ())
             .is_empty()
     );
 }
