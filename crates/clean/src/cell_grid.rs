@@ -244,11 +244,35 @@ impl CellGrid {
         self.cell_m
     }
 
-    /// The sorted points in the octree node of `level` with key prefix `prefix`.
-    fn node(&self, level: u32, prefix: u64) -> std::ops::Range<usize> {
+    /// The sorted points in the octree node of `level` with key prefix
+    /// `prefix`; for a cube, searched outward from occupied cube `hint`
+    /// (neighbouring cubes are mostly near in Morton order).
+    fn node(&self, level: u32, prefix: u64, hint: usize) -> std::ops::Range<usize> {
         if level == 0 {
             // One cube: its entry in the table of occupied cubes.
-            let at = self.cell_keys.partition_point(|&k| k < prefix);
+            let keys = &self.cell_keys;
+            if keys.is_empty() {
+                return 0..0;
+            }
+            let hint = hint.min(keys.len().saturating_sub(1));
+            let (mut lo, mut hi) = (0, keys.len());
+            let mut step = 1;
+            if keys.get(hint).is_some_and(|&k| k < prefix) {
+                lo = hint;
+                while lo + step < hi && keys[lo + step] < prefix {
+                    lo += step;
+                    step *= 2;
+                }
+                hi = hi.min(lo + step + 1);
+            } else {
+                hi = hint + 1;
+                while hi > step && keys[hi - 1 - step] >= prefix {
+                    hi -= step;
+                    step *= 2;
+                }
+                lo = hi.saturating_sub(step + 1);
+            }
+            let at = lo + keys[lo..hi].partition_point(|&k| k < prefix);
             return match self.cell_keys.get(at) {
                 Some(&k) if k == prefix => {
                     self.cell_starts[at] as usize..self.cell_starts[at + 1] as usize
@@ -284,11 +308,11 @@ impl CellGrid {
 
     /// The non-empty nodes of `level` in the 3 × 3 × 3 block around node
     /// `centre` (node coordinates), the centre first.
-    fn block(&self, level: u32, centre: [u64; 3], nodes: &mut Vec<BlockNode>) {
+    fn block(&self, level: u32, centre: [u64; 3], hint: usize, nodes: &mut Vec<BlockNode>) {
         nodes.clear();
         let span = [0, 1, 2].map(|a| self.cells[a].div_ceil(1 << level));
         let mut push = |c: [u64; 3]| {
-            let points = self.node(level, morton(c));
+            let points = self.node(level, morton(c), hint);
             if !points.is_empty() {
                 nodes.push(BlockNode { points, corner: c });
             }
@@ -394,11 +418,12 @@ impl CellGrid {
             (level, r * r)
         });
         let mut sorted_answers = vec![T::default(); self.positions.len()];
-        let mut per_cell: Vec<(usize, &mut [T])> = Vec::with_capacity(self.cell_starts.len());
+        let mut per_cell: Vec<(usize, usize, &mut [T])> =
+            Vec::with_capacity(self.cell_starts.len());
         let mut rest = sorted_answers.as_mut_slice();
         for w in self.cell_starts.windows(2) {
             let (cell, tail) = rest.split_at_mut((w[1] - w[0]) as usize);
-            per_cell.push((w[0] as usize, cell));
+            per_cell.push((per_cell.len(), w[0] as usize, cell));
             rest = tail;
         }
         per_cell.into_par_iter().with_min_len(64).for_each_init(
@@ -409,7 +434,7 @@ impl CellGrid {
                     Vec::with_capacity(27),
                 )
             },
-            |(nearest, block, radius_block), (start, out)| {
+            |(nearest, block, radius_block), (cell, start, out)| {
                 if !self.original[start..start + out.len()]
                     .iter()
                     .any(|&o| (o as usize) < queries)
@@ -419,9 +444,9 @@ impl CellGrid {
                 let cube = demorton(self.keys[start]);
                 // The cube's own block, and the radius level's block, are
                 // the same for every point of the cube (clearances differ).
-                self.block(0, cube, block);
+                self.block(0, cube, cell, block);
                 if let Some((level, _)) = radius {
-                    self.block(level, cube.map(|c| c >> level), radius_block);
+                    self.block(level, cube.map(|c| c >> level), cell, radius_block);
                 }
                 for (at, slot) in out.iter_mut().enumerate() {
                     let j = start + at;
