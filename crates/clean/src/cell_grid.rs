@@ -255,23 +255,22 @@ impl CellGrid {
                 return 0..0;
             }
             let hint = hint.min(keys.len().saturating_sub(1));
-            let (mut lo, mut hi) = (0, keys.len());
             let mut step = 1;
-            if keys.get(hint).is_some_and(|&k| k < prefix) {
-                lo = hint;
-                while lo + step < hi && keys[lo + step] < prefix {
+            let (lo, hi) = if keys[hint] < prefix {
+                let mut lo = hint;
+                while lo + step < keys.len() && keys[lo + step] < prefix {
                     lo += step;
                     step *= 2;
                 }
-                hi = hi.min(lo + step + 1);
+                (lo, keys.len().min(lo + step + 1))
             } else {
-                hi = hint + 1;
+                let mut hi = hint + 1;
                 while hi > step && keys[hi - 1 - step] >= prefix {
                     hi -= step;
                     step *= 2;
                 }
-                lo = hi.saturating_sub(step + 1);
-            }
+                (hi.saturating_sub(step + 1), hi)
+            };
             let at = lo + keys[lo..hi].partition_point(|&k| k < prefix);
             return match self.cell_keys.get(at) {
                 Some(&k) if k == prefix => {

@@ -173,14 +173,13 @@ impl Spill {
     }
 
     fn push(&mut self, tile: usize, index: u64, p: &[f64; 3]) -> Result<()> {
-        let path = self.path(tile);
+        // The path is formatted only to open the file or name an error:
+        // this runs once per point.
         let w = match self.writers.entry(tile) {
             std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
             std::collections::hash_map::Entry::Vacant(e) => {
-                let f = File::create(&path).map_err(|source| Error::Io {
-                    path: path.clone(),
-                    source,
-                })?;
+                let path = self.dir.path().join(format!("tile-{tile}.bin"));
+                let f = File::create(&path).map_err(|source| Error::Io { path, source })?;
                 e.insert(BufWriter::with_capacity(1 << 16, f))
             }
         };
@@ -189,8 +188,10 @@ impl Spill {
         for a in 0..3 {
             rec[8 + 8 * a..16 + 8 * a].copy_from_slice(&p[a].to_le_bytes());
         }
-        w.write_all(&rec)
-            .map_err(|source| Error::Io { path, source })
+        w.write_all(&rec).map_err(|source| Error::Io {
+            path: self.dir.path().join(format!("tile-{tile}.bin")),
+            source,
+        })
     }
 
     fn close(&mut self) -> Result<()> {

@@ -33,13 +33,43 @@ pub struct VoxelPick {
 /// ```
 pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPick> {
     // (voxel, position in `points`), sorted: each voxel's points form a
-    // run, in input order (parallel sort; no hashing).
-    let mut keyed: Vec<([i64; 3], usize)> = points
+    // run, in input order (parallel sort; no hashing). The voxel is packed
+    // in 63 bits relative to the lowest voxel when the points span fewer
+    // than 2²¹ voxels per axis (a tile always does), else kept whole.
+    let keys: Vec<[i64; 3]> = points
         .par_iter()
-        .enumerate()
-        .map(|(at, (_, p))| (voxel_key(p, config.size_m), at))
+        .map(|(_, p)| voxel_key(p, config.size_m))
         .collect();
-    keyed.par_sort_unstable();
+    let lowest = keys
+        .iter()
+        .fold([i64::MAX; 3], |m, k| [0, 1, 2].map(|a| m[a].min(k[a])));
+    let packable = points.len() <= u32::MAX as usize
+        && keys
+            .iter()
+            .all(|k| (0..3).all(|a| (k[a] as i128 - lowest[a] as i128) < (1 << 21)));
+    let keyed: Vec<([i64; 3], usize)> = if packable {
+        let mut packed: Vec<(u64, u32)> = keys
+            .par_iter()
+            .enumerate()
+            .map(|(at, k)| {
+                let d = [0, 1, 2].map(|a| (k[a] - lowest[a]) as u64);
+                (d[0] | d[1] << 21 | d[2] << 42, at as u32)
+            })
+            .collect();
+        packed.par_sort_unstable();
+        packed
+            .into_iter()
+            .map(|(_, at)| (keys[at as usize], at as usize))
+            .collect()
+    } else {
+        let mut whole: Vec<([i64; 3], usize)> = keys
+            .into_par_iter()
+            .enumerate()
+            .map(|(at, k)| (k, at))
+            .collect();
+        whole.par_sort_unstable();
+        whole
+    };
     let mut picks: Vec<VoxelPick> = keyed
         .chunk_by(|a, b| a.0 == b.0)
         .map(|run| {
