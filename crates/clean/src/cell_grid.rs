@@ -53,8 +53,8 @@ pub struct CellGrid {
     positions: Vec<[f64; 3]>,
     /// Index in the window of each sorted point.
     original: Vec<u32>,
-    /// Morton key of each occupied cube, ascending.
-    cell_keys: Vec<u64>,
+    /// Where each occupied cube is in `cell_starts`, by Morton key.
+    cube_index: CubeIndex,
     /// Start in the sorted points of each occupied cube, and the end.
     cell_starts: Vec<u32>,
 }
@@ -64,46 +64,117 @@ pub struct CellGrid {
 struct BlockNode {
     points: std::ops::Range<usize>,
     corner: [u64; 3],
+    /// The node's box widened by the slack, metres.
+    lo: [f64; 3],
+    hi: [f64; 3],
 }
 
-/// The `k` smallest squared distances seen so far, ascending (m²).
+impl BlockNode {
+    /// Squared distance from `q` to the widened box, m².
+    fn distance2(&self, q: &[f64; 3]) -> f64 {
+        let mut d2 = 0.0;
+        for a in 0..3 {
+            let d = (self.lo[a] - q[a]).max(q[a] - self.hi[a]).max(0.0);
+            d2 += d * d;
+        }
+        d2
+    }
+}
+
+/// The `k` smallest squared distances seen so far, ascending (m²); ∞
+/// stands for "none yet".
 struct Nearest {
-    k: usize,
     d2: Vec<f64>,
 }
 
 impl Nearest {
     fn new(k: usize) -> Nearest {
         Nearest {
-            k,
-            d2: Vec::with_capacity(k + 1),
+            d2: vec![f64::INFINITY; k],
         }
     }
 
-    /// The bound a candidate must beat: the k-th distance once full, m².
+    fn reset(&mut self) {
+        self.d2.fill(f64::INFINITY);
+    }
+
+    /// The bound a candidate must beat: the k-th distance so far, m².
     fn bound(&self) -> f64 {
-        if self.d2.len() == self.k {
-            self.d2[self.k - 1]
-        } else {
-            f64::INFINITY
-        }
+        self.d2.last().copied().unwrap_or(f64::INFINITY)
+    }
+
+    /// Whether k distances were found.
+    fn full(&self) -> bool {
+        self.bound().is_finite()
+    }
+
+    /// The distances found, ascending, m².
+    fn found(&self) -> &[f64] {
+        let n = self.d2.partition_point(|d| d.is_finite());
+        &self.d2[..n]
     }
 
     fn offer(&mut self, d2: f64) {
         if d2 >= self.bound() {
             return;
         }
-        if self.d2.len() == self.k {
-            self.d2.pop();
-        }
-        // Insertion from the end: k is small, no memmove call.
-        self.d2.push(d2);
+        // Insertion from the end: k is small.
         let mut at = self.d2.len() - 1;
         while at > 0 && self.d2[at - 1] > d2 {
             self.d2[at] = self.d2[at - 1];
             at -= 1;
         }
         self.d2[at] = d2;
+    }
+}
+
+/// Open-addressing table from an occupied cube's Morton key to its index
+/// in the table of occupied cubes.
+#[derive(Debug, Clone)]
+struct CubeIndex {
+    /// (key, index); `EMPTY` keys are free slots.
+    slots: Vec<(u64, u32)>,
+    shift: u32,
+}
+
+impl CubeIndex {
+    /// No Morton key of 21-bit coordinates has the top bit set.
+    const EMPTY: u64 = u64::MAX;
+
+    fn new(keys: &[u64]) -> CubeIndex {
+        let bits = (2 * keys.len().max(1))
+            .next_power_of_two()
+            .trailing_zeros()
+            .max(1);
+        let mut index = CubeIndex {
+            slots: vec![(Self::EMPTY, 0); 1 << bits],
+            shift: 64 - bits,
+        };
+        let mask = index.slots.len() - 1;
+        for (i, &key) in keys.iter().enumerate() {
+            let mut at = index.slot(key);
+            while index.slots[at].0 != Self::EMPTY {
+                at = (at + 1) & mask;
+            }
+            index.slots[at] = (key, i as u32);
+        }
+        index
+    }
+
+    fn slot(&self, key: u64) -> usize {
+        (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize
+    }
+
+    fn get(&self, key: u64) -> Option<usize> {
+        let mask = self.slots.len() - 1;
+        let mut at = self.slot(key);
+        loop {
+            match self.slots[at] {
+                (k, i) if k == key => return Some(i as usize),
+                (Self::EMPTY, _) => return None,
+                _ => at = (at + 1) & mask,
+            }
+        }
     }
 }
 
@@ -234,7 +305,7 @@ impl CellGrid {
             keys: order.iter().map(|w| w.0).collect(),
             positions: order.iter().map(|w| points[w.1 as usize]).collect(),
             original: order.iter().map(|w| w.1).collect(),
-            cell_keys,
+            cube_index: CubeIndex::new(&cell_keys),
             cell_starts,
         }
     }
@@ -244,39 +315,12 @@ impl CellGrid {
         self.cell_m
     }
 
-    /// The sorted points in the octree node of `level` with key prefix
-    /// `prefix`; for a cube, searched outward from occupied cube `hint`
-    /// (neighbouring cubes are mostly near in Morton order).
-    fn node(&self, level: u32, prefix: u64, hint: usize) -> std::ops::Range<usize> {
+    /// The sorted points in the octree node of `level` with key prefix `prefix`.
+    fn node(&self, level: u32, prefix: u64) -> std::ops::Range<usize> {
         if level == 0 {
-            // One cube: its entry in the table of occupied cubes.
-            let keys = &self.cell_keys;
-            if keys.is_empty() {
-                return 0..0;
-            }
-            let hint = hint.min(keys.len().saturating_sub(1));
-            let mut step = 1;
-            let (lo, hi) = if keys[hint] < prefix {
-                let mut lo = hint;
-                while lo + step < keys.len() && keys[lo + step] < prefix {
-                    lo += step;
-                    step *= 2;
-                }
-                (lo, keys.len().min(lo + step + 1))
-            } else {
-                let mut hi = hint + 1;
-                while hi > step && keys[hi - 1 - step] >= prefix {
-                    hi -= step;
-                    step *= 2;
-                }
-                (hi.saturating_sub(step + 1), hi)
-            };
-            let at = lo + keys[lo..hi].partition_point(|&k| k < prefix);
-            return match self.cell_keys.get(at) {
-                Some(&k) if k == prefix => {
-                    self.cell_starts[at] as usize..self.cell_starts[at + 1] as usize
-                }
-                _ => 0..0,
+            return match self.cube_index.get(prefix) {
+                Some(at) => self.cell_starts[at] as usize..self.cell_starts[at + 1] as usize,
+                None => 0..0,
             };
         }
         let shift = 3 * level;
@@ -307,13 +351,20 @@ impl CellGrid {
 
     /// The non-empty nodes of `level` in the 3 × 3 × 3 block around node
     /// `centre` (node coordinates), the centre first.
-    fn block(&self, level: u32, centre: [u64; 3], hint: usize, nodes: &mut Vec<BlockNode>) {
+    fn block(&self, level: u32, centre: [u64; 3], nodes: &mut Vec<BlockNode>) {
         nodes.clear();
         let span = [0, 1, 2].map(|a| self.cells[a].div_ceil(1 << level));
         let mut push = |c: [u64; 3]| {
-            let points = self.node(level, morton(c), hint);
+            let points = self.node(level, morton(c));
             if !points.is_empty() {
-                nodes.push(BlockNode { points, corner: c });
+                let node_m = self.cell_m * (1u64 << level) as f64;
+                let lo = [0, 1, 2].map(|a| self.origin[a] + c[a] as f64 * node_m - self.slack_m);
+                nodes.push(BlockNode {
+                    points,
+                    corner: c,
+                    lo,
+                    hi: [0, 1, 2].map(|a| lo[a] + node_m + 2.0 * self.slack_m),
+                });
             }
         };
         push(centre);
@@ -417,12 +468,11 @@ impl CellGrid {
             (level, r * r)
         });
         let mut sorted_answers = vec![T::default(); self.positions.len()];
-        let mut per_cell: Vec<(usize, usize, &mut [T])> =
-            Vec::with_capacity(self.cell_starts.len());
+        let mut per_cell: Vec<(usize, &mut [T])> = Vec::with_capacity(self.cell_starts.len());
         let mut rest = sorted_answers.as_mut_slice();
         for w in self.cell_starts.windows(2) {
             let (cell, tail) = rest.split_at_mut((w[1] - w[0]) as usize);
-            per_cell.push((per_cell.len(), w[0] as usize, cell));
+            per_cell.push((w[0] as usize, cell));
             rest = tail;
         }
         per_cell.into_par_iter().with_min_len(64).for_each_init(
@@ -433,7 +483,7 @@ impl CellGrid {
                     Vec::with_capacity(27),
                 )
             },
-            |(nearest, block, radius_block), (cell, start, out)| {
+            |(nearest, block, radius_block), (start, out)| {
                 if !self.original[start..start + out.len()]
                     .iter()
                     .any(|&o| (o as usize) < queries)
@@ -443,9 +493,9 @@ impl CellGrid {
                 let cube = demorton(self.keys[start]);
                 // The cube's own block, and the radius level's block, are
                 // the same for every point of the cube (clearances differ).
-                self.block(0, cube, cell, block);
+                self.block(0, cube, block);
                 if let Some((level, _)) = radius {
-                    self.block(level, cube.map(|c| c >> level), cell, radius_block);
+                    self.block(level, cube.map(|c| c >> level), radius_block);
                 }
                 for (at, slot) in out.iter_mut().enumerate() {
                     let j = start + at;
@@ -454,15 +504,13 @@ impl CellGrid {
                         continue;
                     }
                     let q = &self.positions[j];
-                    nearest.d2.clear();
+                    nearest.reset();
                     if k > 0 {
                         let clearance = self.clearance(0, cube, q);
                         for node in block.iter() {
                             // Whole cubes farther than the k-th distance
                             // so far cannot hold a nearer point.
-                            if node.corner != cube
-                                && self.box_distance2(0, node.corner, q) > nearest.bound()
-                            {
+                            if node.corner != cube && node.distance2(q) > nearest.bound() {
                                 continue;
                             }
                             for i in node.points.clone() {
@@ -471,26 +519,26 @@ impl CellGrid {
                                 }
                             }
                         }
-                        let proven = if nearest.d2.len() == k {
+                        let proven = if nearest.full() {
                             nearest.bound() <= clearance * clearance
                         } else {
                             clearance == f64::INFINITY
                         };
                         if !proven {
-                            nearest.d2.clear();
+                            nearest.reset();
                             self.descend(q, j, self.top_level, 0, 0..self.positions.len(), nearest);
                         }
                     }
                     let within = match radius {
-                        Some((level, r2)) => radius_block
+                        Some((_, r2)) => radius_block
                             .iter()
-                            .filter(|node| self.box_distance2(level, node.corner, q) <= r2)
+                            .filter(|node| node.distance2(q) <= r2)
                             .flat_map(|node| node.points.clone())
                             .filter(|&i| i != j && squared_distance(q, &self.positions[i]) <= r2)
                             .count(),
                         None => 0,
                     };
-                    *slot = answer(original, q, &nearest.d2, within);
+                    *slot = answer(original, q, nearest.found(), within);
                 }
             },
         );
