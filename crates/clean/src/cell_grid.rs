@@ -354,28 +354,41 @@ impl CellGrid {
     fn block(&self, level: u32, centre: [u64; 3], nodes: &mut Vec<BlockNode>) {
         nodes.clear();
         let span = [0, 1, 2].map(|a| self.cells[a].div_ceil(1 << level));
-        let mut push = |c: [u64; 3]| {
-            let points = self.node(level, morton(c));
-            if !points.is_empty() {
-                let node_m = self.cell_m * (1u64 << level) as f64;
-                let lo = [0, 1, 2].map(|a| self.origin[a] + c[a] as f64 * node_m - self.slack_m);
-                nodes.push(BlockNode {
-                    points,
-                    corner: c,
-                    lo,
-                    hi: [0, 1, 2].map(|a| lo[a] + node_m + 2.0 * self.slack_m),
-                });
+        let node_m = self.cell_m * (1u64 << level) as f64;
+        // Each axis's coordinates in the block, their interleaved bits and
+        // box faces (metres, widened by the slack): 9 spreads, not 81.
+        let axis = |a: usize| {
+            let mut out = [(0u64, 0u64, 0.0f64, 0.0f64); 3];
+            let mut n = 0;
+            for c in centre[a].saturating_sub(1)..=(centre[a] + 1).min(span[a] - 1) {
+                let lo = self.origin[a] + c as f64 * node_m - self.slack_m;
+                out[n] = (c, spread(c) << a, lo, lo + node_m + 2.0 * self.slack_m);
+                n += 1;
             }
+            (out, n)
         };
-        push(centre);
-        for z in centre[2].saturating_sub(1)..=(centre[2] + 1).min(span[2] - 1) {
-            for y in centre[1].saturating_sub(1)..=(centre[1] + 1).min(span[1] - 1) {
-                for x in centre[0].saturating_sub(1)..=(centre[0] + 1).min(span[0] - 1) {
-                    if [x, y, z] != centre {
-                        push([x, y, z]);
+        let (xs, nx) = axis(0);
+        let (ys, ny) = axis(1);
+        let (zs, nz) = axis(2);
+        let centre_at = nodes.len();
+        for z in &zs[..nz] {
+            for y in &ys[..ny] {
+                for x in &xs[..nx] {
+                    let points = self.node(level, x.1 | y.1 | z.1);
+                    if !points.is_empty() {
+                        nodes.push(BlockNode {
+                            points,
+                            corner: [x.0, y.0, z.0],
+                            lo: [x.2, y.2, z.2],
+                            hi: [x.3, y.3, z.3],
+                        });
                     }
                 }
             }
+        }
+        // The centre first: it fills the k nearest soonest.
+        if let Some(at) = nodes[centre_at..].iter().position(|n| n.corner == centre) {
+            nodes.swap(centre_at, centre_at + at);
         }
     }
 
