@@ -114,6 +114,16 @@ impl Nearest {
         &self.d2[..n]
     }
 
+    /// Whether no point beyond `clearance` (metres) of the query can
+    /// change the answer: k found within it, or nothing lies beyond.
+    fn proven(&self, clearance: f64) -> bool {
+        if self.full() {
+            self.bound() <= clearance * clearance
+        } else {
+            clearance == f64::INFINITY
+        }
+    }
+
     fn offer(&mut self, d2: f64) {
         if d2 >= self.bound() {
             return;
@@ -329,6 +339,22 @@ impl CellGrid {
         lo..hi
     }
 
+    /// Offers the points of a block's nodes but sorted point `skip` to
+    /// `nearest`, skipping whole nodes farther than its bound.
+    fn scan(&self, q: &[f64; 3], skip: usize, nodes: &[BlockNode], nearest: &mut Nearest) {
+        for (n, node) in nodes.iter().enumerate() {
+            // The first node holds the query: never skipped.
+            if n > 0 && node.distance2(q) > nearest.bound() {
+                continue;
+            }
+            for i in node.points.clone() {
+                if i != skip {
+                    nearest.offer(squared_distance(q, &self.positions[i]));
+                }
+            }
+        }
+    }
+
     /// The distance from `q` to the faces of the 3 × 3 × 3 block of nodes
     /// of `level` around node `centre` (node coordinates) beyond which
     /// points may lie, metres, less the slack (∞ where the block reaches
@@ -494,9 +520,10 @@ impl CellGrid {
                     Nearest::new(k),
                     Vec::with_capacity(27),
                     Vec::with_capacity(27),
+                    Vec::with_capacity(27),
                 )
             },
-            |(nearest, block, radius_block), (start, out)| {
+            |(nearest, block, wide_block, radius_block), (start, out)| {
                 if !self.original[start..start + out.len()]
                     .iter()
                     .any(|&o| (o as usize) < queries)
@@ -507,6 +534,10 @@ impl CellGrid {
                 // The cube's own block, and the radius level's block, are
                 // the same for every point of the cube (clearances differ).
                 self.block(0, cube, block);
+                // The block of cubes twice as large, for the points whose
+                // k-th neighbour lies beyond the first (built when needed).
+                let wide = cube.map(|c| c >> 1);
+                let mut wide_ready = false;
                 if let Some((level, _)) = radius {
                     self.block(level, cube.map(|c| c >> level), radius_block);
                 }
@@ -519,27 +550,21 @@ impl CellGrid {
                     let q = &self.positions[j];
                     nearest.reset();
                     if k > 0 {
-                        let clearance = self.clearance(0, cube, q);
-                        for node in block.iter() {
-                            // Whole cubes farther than the k-th distance
-                            // so far cannot hold a nearer point.
-                            if node.corner != cube && node.distance2(q) > nearest.bound() {
-                                continue;
+                        self.scan(q, j, block, nearest);
+                        let mut proven = nearest.proven(self.clearance(0, cube, q));
+                        if !proven && self.top_level >= 1 {
+                            if !wide_ready {
+                                self.block(1, wide, wide_block);
+                                wide_ready = true;
                             }
-                            for i in node.points.clone() {
-                                if i != j {
-                                    nearest.offer(squared_distance(q, &self.positions[i]));
-                                }
-                            }
+                            nearest.reset();
+                            self.scan(q, j, wide_block, nearest);
+                            proven = nearest.proven(self.clearance(1, wide, q));
                         }
-                        let proven = if nearest.full() {
-                            nearest.bound() <= clearance * clearance
-                        } else {
-                            clearance == f64::INFINITY
-                        };
                         if !proven {
                             nearest.reset();
-                            self.descend(q, j, self.top_level, 0, 0..self.positions.len(), nearest);
+                            let all = 0..self.positions.len();
+                            self.descend(q, j, self.top_level, 0, all, nearest);
                         }
                     }
                     let within = match radius {

@@ -127,6 +127,33 @@ fn k_nearest_equal_brute_force_on_rings_walls_and_floating_points() {
     assert_exact("lidar core", &pts, pts.len() / 3, 8, 1.0);
 }
 
+/// Points around a centre at distances from 1 cm to 4 m (log-uniform), in
+/// random directions: the density varies by 10⁸, so that most queries are
+/// answered beyond their first block of cubes.
+fn clustered_cloud(n: usize) -> Vec<[f64; 3]> {
+    let mut rng = Lcg(5);
+    (0..n)
+        .map(|_| {
+            let r = 0.01 * (6.0 * rng.next()).exp();
+            let (u, v) = (rng.next() * 2.0 - 1.0, rng.next() * std::f64::consts::TAU);
+            let s = (1.0 - u * u).sqrt();
+            [
+                100.0 + r * s * v.cos(),
+                200.0 + r * s * v.sin(),
+                10.0 + r * u,
+            ]
+        })
+        .collect()
+}
+
+#[test]
+fn k_nearest_equal_brute_force_where_density_varies_a_hundred_millionfold() {
+    let pts = clustered_cloud(3000);
+    for k in [1, 8] {
+        assert_exact("clustered", &pts, pts.len(), k, 0.2);
+    }
+}
+
 #[test]
 fn fewer_points_than_k_gives_all_of_them() {
     let pts = [
