@@ -8,9 +8,10 @@
 //!    the output.
 //! 2. **Neighbours**: each tile with the points of its 8 neighbours within
 //!    the margin is one window; k-NN mean distances and radius counts of
-//!    the tile's own points are answered on its k-d tree, in parallel. A
-//!    radius query is exact when the margin is ≥ the radius (enforced); a
-//!    k-NN answer is exact when the k-th neighbour is nearer than the
+//!    the tile's own points are answered on its sorted-cell grid
+//!    ([`crate::cell_grid::CellGrid`]), in parallel. A radius query is
+//!    exact when the margin is ≥ the radius (enforced); a k-NN answer is
+//!    exact when the k-th neighbour is nearer than the
 //!    window's edge, and the points for which that is not proven are
 //!    counted ([`FilterSummary::statistical_unproven`]).
 //! 3. **Threshold**: mean + n·σ of the mean distances of all points, summed
@@ -20,7 +21,7 @@
 //! 5. **Write**: the input is read again and the kept points (and with
 //!    `--classify` the noise, re-classed) written in their original order.
 //!
-//! Memory: one window and its tree, plus 1 byte per point (verdict), 4
+//! Memory: one window and its grid, plus 1 byte per point (verdict), 4
 //! more with the statistical filter (mean distance), and one entry per
 //! voxel in centroid mode.
 
@@ -172,14 +173,13 @@ impl Spill {
     }
 
     fn push(&mut self, tile: usize, index: u64, p: &[f64; 3]) -> Result<()> {
-        let path = self.path(tile);
+        // The path is formatted only to open the file or name an error:
+        // this runs once per point.
         let w = match self.writers.entry(tile) {
             std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
             std::collections::hash_map::Entry::Vacant(e) => {
-                let f = File::create(&path).map_err(|source| Error::Io {
-                    path: path.clone(),
-                    source,
-                })?;
+                let path = self.dir.path().join(format!("tile-{tile}.bin"));
+                let f = File::create(&path).map_err(|source| Error::Io { path, source })?;
                 e.insert(BufWriter::with_capacity(1 << 16, f))
             }
         };
@@ -188,8 +188,10 @@ impl Spill {
         for a in 0..3 {
             rec[8 + 8 * a..16 + 8 * a].copy_from_slice(&p[a].to_le_bytes());
         }
-        w.write_all(&rec)
-            .map_err(|source| Error::Io { path, source })
+        w.write_all(&rec).map_err(|source| Error::Io {
+            path: self.dir.path().join(format!("tile-{tile}.bin")),
+            source,
+        })
     }
 
     fn close(&mut self) -> Result<()> {
