@@ -15,12 +15,10 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use georef::ibeo_convert::{IbeoConvertOptions, convert_ibeo};
 use georef::ibeo_input::IbeoContainer;
-use georef::las_output::{CloudOptions, CloudPoints, CloudWriter, ExtraDimension, ExtraType};
+use georef::las_output::{ExtraDimension, ExtraType};
 use georef::rig::Rig;
 use inspect::chart::{Chart, Series, SeriesStyle, render_chart};
-use inspect::{
-    Colouring, CompareOptions, DistanceReport, PointTree, QuicklookOptions, render_quicklook,
-};
+use inspect::{CompareOptions, DistanceReport, PointTree};
 use nalgebra::Vector3;
 use serde::Serialize;
 use simulate::world::Shape;
@@ -349,43 +347,11 @@ fn density_map(cloud: &StudyCloud, work: &Path, image: &Path) -> Result<()> {
         *counts.entry(key(p)).or_default() += 1;
     }
     let area = DENSITY_PIXEL_M * DENSITY_PIXEL_M;
-    let mut points = CloudPoints::default();
-    for (i, p) in cloud.xyz.iter().enumerate() {
-        points.x.push(p.x);
-        points.y.push(p.y);
-        points.z.push(p.z);
-        points.time_s.push(cloud.time_gps_s[i]);
-        points.intensity.push(0);
-        points.return_number.push(1);
-        points.number_of_returns.push(1);
-        points.classification.push(0);
-        points.scan_angle_deg.push(0.0);
-        points.user_data.push(0);
-        points.point_source_id.push(0);
+    let points = cloud.xyz.iter().enumerate().map(|(i, p)| {
         let d = (f64::from(counts[&key(p)]) / area) as f32;
-        points.extra.extend_from_slice(&d.to_le_bytes());
-    }
-    let las = work.join("density.las");
-    let mut writer = CloudWriter::create(
-        &las,
-        CloudOptions {
-            extra: vec![DENSITY],
-            ..CloudOptions::default()
-        },
-    )?;
-    writer.write(&points)?;
-    writer.finish()?;
-    let look = render_quicklook(
-        &las,
-        &QuicklookOptions {
-            colouring: Colouring::Dimension("density".into()),
-            size_px: 900,
-            ..QuicklookOptions::default()
-        },
-    )?;
-    look.image.write_png(image)?;
-    std::fs::remove_file(&las).ok();
-    Ok(())
+        (*p, cloud.time_gps_s[i], 0, d)
+    });
+    super::report::value_map(points, DENSITY, &work.join("density.las"), image)
 }
 
 /// Returns per second over the drive in bins of [`RATE_BIN_S`] (two LUX

@@ -39,46 +39,68 @@ pub(super) fn top_view(
 ) -> Result<()> {
     let dir = image_dir(options);
     std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
-    let las = session.dir.join(format!("{name}.las"));
-    let mut points = CloudPoints::default();
-    for i in 0..reference.cloud.len() {
-        let Some(t) = reference.truth[i] else {
-            continue;
-        };
+    let points = (0..reference.cloud.len()).filter_map(|i| {
+        let t = reference.truth[i]?;
         let p = reference.cloud.xyz[i];
-        points.x.push(p.x);
-        points.y.push(p.y);
-        points.z.push(p.z);
-        points.time_s.push(reference.cloud.time_gps_s[i]);
-        points.intensity.push(reference.cloud.intensity[i]);
-        points.return_number.push(1);
-        points.number_of_returns.push(1);
-        points.classification.push(0);
-        points.scan_angle_deg.push(0.0);
-        points.user_data.push(0);
-        points.point_source_id.push(0);
-        let e = ((p - t.position).norm() * 1e3) as f32;
-        points.extra.extend_from_slice(&e.to_le_bytes());
+        Some((
+            p,
+            reference.cloud.time_gps_s[i],
+            reference.cloud.intensity[i],
+            ((p - t.position).norm() * 1e3) as f32,
+        ))
+    });
+    value_map(
+        points,
+        ERROR_MM,
+        &session.dir.join(format!("{name}.las")),
+        &dir.join(format!("{name}.png")),
+    )
+}
+
+/// A top view of points coloured by one value each: (position, GPS time,
+/// intensity, value) written as a cloud with `dimension` at `las`, drawn by
+/// quicklook into `image`, the cloud removed.
+pub(super) fn value_map(
+    points: impl Iterator<Item = (nalgebra::Vector3<f64>, f64, u16, f32)>,
+    dimension: ExtraDimension,
+    las: &Path,
+    image: &Path,
+) -> Result<()> {
+    let mut cloud = CloudPoints::default();
+    for (p, time_s, intensity, value) in points {
+        cloud.x.push(p.x);
+        cloud.y.push(p.y);
+        cloud.z.push(p.z);
+        cloud.time_s.push(time_s);
+        cloud.intensity.push(intensity);
+        cloud.return_number.push(1);
+        cloud.number_of_returns.push(1);
+        cloud.classification.push(0);
+        cloud.scan_angle_deg.push(0.0);
+        cloud.user_data.push(0);
+        cloud.point_source_id.push(0);
+        cloud.extra.extend_from_slice(&value.to_le_bytes());
     }
+    let name = dimension.name;
     let mut writer = CloudWriter::create(
-        &las,
+        las,
         CloudOptions {
-            extra: vec![ERROR_MM],
+            extra: vec![dimension],
             ..CloudOptions::default()
         },
     )?;
-    writer.write(&points)?;
+    writer.write(&cloud)?;
     writer.finish()?;
     let look = render_quicklook(
-        &las,
+        las,
         &QuicklookOptions {
-            colouring: Colouring::Dimension("error_mm".into()),
+            colouring: Colouring::Dimension(name.into()),
             size_px: 900,
             ..QuicklookOptions::default()
         },
     )?;
-    look.image.write_png(&dir.join(format!("{name}.png")))?;
-    std::fs::remove_file(&las).ok();
+    look.image.write_png(image)?;
+    std::fs::remove_file(las).ok();
     Ok(())
 }
 
