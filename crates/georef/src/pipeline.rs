@@ -471,10 +471,65 @@ impl<S: PointStage> Drop for PacketPipeline<S> {
     }
 }
 
+/// Data payloads copied out of the container by the reading thread of
+/// [`run`], handed to the pipeline in order (the buffers come back for
+/// reuse).
+#[derive(Debug, Default)]
+struct PayloadBatch {
+    bytes: Vec<u8>,
+    /// (end in `bytes`, host time, record index, byte offset) of each payload.
+    payloads: Vec<(usize, Option<i64>, u64, u64)>,
+}
+
+impl PayloadBatch {
+    fn push(&mut self, payload: &VelodynePayload<'_>) {
+        self.bytes.extend_from_slice(payload.bytes);
+        self.payloads.push((
+            self.bytes.len(),
+            payload.host_time_ns,
+            payload.record_index,
+            payload.offset,
+        ));
+    }
+
+    fn len(&self) -> usize {
+        self.payloads.len()
+    }
+
+    fn clear(&mut self) {
+        self.bytes.clear();
+        self.payloads.clear();
+    }
+
+    fn for_each(&self, mut f: impl FnMut(VelodynePayload<'_>) -> Result<()>) -> Result<()> {
+        let mut start = 0;
+        for &(end, host_time_ns, record_index, offset) in &self.payloads {
+            f(VelodynePayload {
+                kind: PayloadKind::Data,
+                bytes: &self.bytes[start..end],
+                host_time_ns,
+                record_index,
+                offset,
+            })?;
+            start = end;
+        }
+        Ok(())
+    }
+}
+
+/// Data payloads per batch from the reading thread to the pipeline.
+const READ_BATCH_PAYLOADS: usize = TASK_PACKETS;
+/// Batches the reading thread may be ahead of the pipeline (about 2.5 MB).
+const READ_AHEAD_BATCHES: usize = 8;
+
 /// Runs the pipeline over the data packets of `bytes` into a cloud at
 /// `output`, timing packets by `clock`: [`PacketPipeline::push`] for every
-/// payload of the walk, then [`PacketPipeline::finish`]. `progress` is told
-/// the byte offset reached after each chunk.
+/// data payload of the walk, then [`PacketPipeline::finish`]. `progress` is
+/// told the byte offset reached after each chunk.
+///
+/// The container is walked (and MCAP chunks decompressed and checked) on a
+/// thread of its own, a few batches ahead, so that reading overlaps the
+/// parallel decoding instead of alternating with it.
 #[allow(clippy::too_many_arguments)]
 pub fn run(
     bytes: &[u8],
@@ -487,20 +542,58 @@ pub fn run(
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<PipelineSummary> {
     let mut pipeline = PacketPipeline::new(decoder.clone(), clock, stage, cloud_options, output)?;
-    let walk = for_each_payload(bytes, input, |payload| {
-        if pipeline.push(&payload)?.is_some() {
-            progress(payload.offset);
+    let (full_sender, full) = crossbeam_channel::bounded::<PayloadBatch>(READ_AHEAD_BATCHES);
+    let (spare_sender, spare) = crossbeam_channel::unbounded::<PayloadBatch>();
+    std::thread::scope(|scope| {
+        let reader = scope.spawn(move || {
+            let mut batch = PayloadBatch::default();
+            let stopped = || Error::NoData("the pipeline stopped reading".into());
+            let walk = for_each_payload(bytes, input, |payload| {
+                if payload.kind != PayloadKind::Data {
+                    return Ok(());
+                }
+                batch.push(&payload);
+                if batch.len() >= READ_BATCH_PAYLOADS {
+                    let mut next = spare.try_recv().unwrap_or_default();
+                    next.clear();
+                    let ready = std::mem::replace(&mut batch, next);
+                    full_sender.send(ready).map_err(|_| stopped())?;
+                }
+                Ok(())
+            })?;
+            if batch.len() > 0 {
+                full_sender.send(batch).map_err(|_| stopped())?;
+            }
+            Ok(walk)
+        });
+        let mut failure = None;
+        for batch in &full {
+            let pushed = batch.for_each(|payload| {
+                if pipeline.push(&payload)?.is_some() {
+                    progress(payload.offset);
+                }
+                Ok(())
+            });
+            if let Err(e) = pushed {
+                failure = Some(e);
+                break;
+            }
+            let _ = spare_sender.send(batch);
         }
-        Ok(())
-    });
-    match walk {
-        Ok(walk) => {
-            let summary = pipeline.finish(walk.container_error)?;
-            progress(bytes.len() as u64);
-            Ok(summary)
+        // The reader, if still walking, fails its next send and stops.
+        drop(full);
+        let walk = reader
+            .join()
+            .unwrap_or_else(|_| Err(Error::NoData("the reading thread panicked".into())));
+        match (failure, walk) {
+            (Some(e), _) | (None, Err(e)) => Err(pipeline.fail(e)),
+            (None, Ok(walk)) => {
+                let summary = pipeline.finish(walk.container_error)?;
+                progress(bytes.len() as u64);
+                Ok(summary)
+            }
         }
-        Err(e) => Err(pipeline.fail(e)),
-    }
+    })
 }
 
 /// Decodes `pending[start..end]` in parallel tasks and sends the slabs, in
@@ -818,6 +911,59 @@ mod tests {
             .unwrap();
         drop(pipeline);
         assert!(!dropped.exists());
+
+        // A capture cut inside its last record: the reading thread's walk
+        // reports the damage, and every packet before it is in the cloud,
+        // as when the packets are pushed by hand.
+        let cut = &bytes[..bytes.len() - 300];
+        let cut_run = dir.join("cut.las");
+        let c = run(
+            cut,
+            InputOptions::default(),
+            &Decoder::new(Model::Vlp16, DecoderConfig::default()),
+            PacketClock::Hour(0.0),
+            &SensorFrame,
+            CloudOptions::default(),
+            &cut_run,
+            &|_| {},
+        )
+        .unwrap();
+        assert!(c.container_error.is_some());
+        assert_eq!(c.counts.packets, a.counts.packets - 1);
+        assert!(c.cloud.points < a.cloud.points && c.cloud.points > 500_000);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn payload_batches_hand_back_what_was_pushed() {
+        let mut batch = PayloadBatch::default();
+        let payloads: Vec<Vec<u8>> = (0..5u8).map(|i| vec![i; usize::from(i) * 3]).collect();
+        for (i, p) in payloads.iter().enumerate() {
+            batch.push(&VelodynePayload {
+                kind: PayloadKind::Data,
+                bytes: p,
+                host_time_ns: (i % 2 == 0).then_some(i as i64 * 7),
+                record_index: i as u64 + 10,
+                offset: i as u64 * 100,
+            });
+        }
+        let mut seen = Vec::new();
+        batch
+            .for_each(|p| {
+                seen.push((p.bytes.to_vec(), p.host_time_ns, p.record_index, p.offset));
+                Ok(())
+            })
+            .unwrap();
+        let expected: Vec<_> = payloads
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let host = (i % 2 == 0).then_some(i as i64 * 7);
+                (p.clone(), host, i as u64 + 10, i as u64 * 100)
+            })
+            .collect();
+        assert_eq!(seen, expected);
+        batch.clear();
+        assert_eq!(batch.len(), 0);
     }
 }

@@ -497,55 +497,11 @@ fn frame_record<'a>(
     }
 }
 
-/// CRC-32 (IEEE, reflected, as zlib and MCAP use), slicing by 8.
+/// CRC-32 (IEEE, reflected, as zlib and MCAP use): `crc32fast`, which
+/// folds with carry-less multiplication where the CPU has it (about 10×
+/// the table-driven speed; MCAP chunk checks were 9 % of a convert run).
 fn crc32(data: &[u8]) -> u32 {
-    const TABLES: [[u32; 256]; 8] = {
-        let mut t = [[0u32; 256]; 8];
-        let mut i = 0;
-        while i < 256 {
-            let mut c = i as u32;
-            let mut k = 0;
-            while k < 8 {
-                c = if c & 1 != 0 {
-                    0xEDB8_8320 ^ (c >> 1)
-                } else {
-                    c >> 1
-                };
-                k += 1;
-            }
-            t[0][i] = c;
-            i += 1;
-        }
-        let mut i = 0;
-        while i < 256 {
-            let mut j = 1;
-            while j < 8 {
-                let prev = t[j - 1][i];
-                t[j][i] = (prev >> 8) ^ t[0][(prev & 0xFF) as usize];
-                j += 1;
-            }
-            i += 1;
-        }
-        t
-    };
-    let mut crc = !0u32;
-    let mut blocks = data.chunks_exact(8);
-    for b in &mut blocks {
-        let lo = crc ^ u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-        let hi = u32::from_le_bytes([b[4], b[5], b[6], b[7]]);
-        crc = TABLES[7][(lo & 0xFF) as usize]
-            ^ TABLES[6][((lo >> 8) & 0xFF) as usize]
-            ^ TABLES[5][((lo >> 16) & 0xFF) as usize]
-            ^ TABLES[4][(lo >> 24) as usize]
-            ^ TABLES[3][(hi & 0xFF) as usize]
-            ^ TABLES[2][((hi >> 8) & 0xFF) as usize]
-            ^ TABLES[1][((hi >> 16) & 0xFF) as usize]
-            ^ TABLES[0][(hi >> 24) as usize];
-    }
-    for &b in blocks.remainder() {
-        crc = TABLES[0][((crc ^ u32::from(b)) & 0xFF) as usize] ^ (crc >> 8);
-    }
-    !crc
+    crc32fast::hash(data)
 }
 
 // ---------------------------------------------------------------- reader
