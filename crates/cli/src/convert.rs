@@ -3,9 +3,9 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, ValueEnum};
-use georef::capture_scan::scan_capture_with_progress;
+use georef::capture_scan::{CaptureScan, scan_capture_with_progress};
 use georef::convert::{ConvertOptions, ConvertSummary, HourSource, convert};
 use georef::navigation::{Navigation, read_log, read_session};
 use georef::rig::{GnssFormat, ImuFormat, Rig};
@@ -184,6 +184,40 @@ pub(crate) fn load_navigation(
     Ok(nav)
 }
 
+/// What the first pass over the LiDAR input found.
+enum LidarScan {
+    /// Velodyne packets, scanned.
+    Velodyne(CaptureScan),
+    /// An Ibeo LUX capture (rig `model = "LUX4"`, or Ibeo messages and no
+    /// Velodyne packets).
+    Ibeo(georef::ibeo_input::IbeoContainer),
+}
+
+/// Scans the LiDAR input, releasing its pages behind the scan.
+fn scan_lidar(
+    args: &ConvertArgs,
+    rig: &Rig,
+    input: &InputBytes,
+    input_options: InputOptions,
+    lidar_path: &Path,
+) -> Result<LidarScan> {
+    let bytes = input.bytes();
+    if let Some(container) = crate::convert_ibeo::ibeo_container(args, rig, bytes)? {
+        return Ok(LidarScan::Ibeo(container));
+    }
+    let scan = scan_capture_with_progress(bytes, input_options, &|done| {
+        input.release_before(done.saturating_sub(16 << 20))
+    })
+    .with_context(|| format!("{}", lidar_path.display()))?;
+    // No Velodyne packets: an Ibeo LUX stream in the capture or session?
+    if scan.model.is_none()
+        && let Some(container) = crate::convert_ibeo::detect(args, bytes)
+    {
+        return Ok(LidarScan::Ibeo(container));
+    }
+    Ok(LidarScan::Velodyne(scan))
+}
+
 pub fn run(args: ConvertArgs) -> Result<()> {
     let started = Instant::now();
     let rig = Rig::load(&args.rig)?;
@@ -198,23 +232,40 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         }
         None => None,
     };
-    let (lidar_path, navigation) = match (&args.session, &args.lidar) {
-        (Some(session), _) => (
-            session.clone(),
-            load_navigation(&rig, Some(session), None, None, args.sbet_week)?,
-        ),
-        (None, Some(lidar)) => (
-            lidar.clone(),
-            load_navigation(
+    let lidar_path = match (&args.session, &args.lidar) {
+        (Some(session), _) => session.clone(),
+        (None, Some(lidar)) => lidar.clone(),
+        (None, None) => bail!("give --session, or --lidar with --imu and --gnss"),
+    };
+    let input = InputBytes::open(&lidar_path);
+    let input_options = InputOptions {
+        data_port: args.data_port,
+        position_port: args.position_port,
+    };
+    // The navigation and the scan of the capture are two independent passes
+    // over the inputs (both over the same file for a session): they run at
+    // once. Navigation errors are still reported first.
+    let (navigation, lidar) = std::thread::scope(|scope| {
+        let navigation = scope.spawn(|| match &args.session {
+            Some(session) => load_navigation(&rig, Some(session), None, None, args.sbet_week),
+            None => load_navigation(
                 &rig,
                 None,
                 args.imu.as_deref(),
                 args.gnss.as_deref(),
                 args.sbet_week,
-            )?,
-        ),
-        (None, None) => bail!("give --session, or --lidar with --imu and --gnss"),
-    };
+            ),
+        });
+        let lidar = input
+            .as_ref()
+            .map_err(|e| anyhow!("{e:#}"))
+            .and_then(|input| scan_lidar(&args, &rig, input, input_options, &lidar_path));
+        let navigation = navigation
+            .join()
+            .unwrap_or_else(|_| Err(anyhow!("reading the navigation panicked")));
+        (navigation, lidar)
+    });
+    let navigation = navigation?;
     if navigation.attitudes.is_empty() {
         bail!(
             "no GPS-timed attitude samples in the IMU input ({} untimed)",
@@ -227,42 +278,22 @@ pub fn run(args: ConvertArgs) -> Result<()> {
             navigation.untimed
         );
     }
-    let input = InputBytes::open(&lidar_path)?;
+    let input = input?;
     let bytes = input.bytes();
-    // An Ibeo LUX (rig `model = "LUX4"`, or Ibeo messages and no Velodyne packets).
-    if let Some(container) = crate::convert_ibeo::ibeo_container(&args, &rig, bytes)? {
-        return crate::convert_ibeo::run(
-            &args,
-            &rig,
-            &lidar_path,
-            &input,
-            container,
-            &navigation,
-            started,
-        );
-    }
-    let input_options = InputOptions {
-        data_port: args.data_port,
-        position_port: args.position_port,
+    let scan = match lidar? {
+        LidarScan::Velodyne(scan) => scan,
+        LidarScan::Ibeo(container) => {
+            return crate::convert_ibeo::run(
+                &args,
+                &rig,
+                &lidar_path,
+                &input,
+                container,
+                &navigation,
+                started,
+            );
+        }
     };
-    let scan = scan_capture_with_progress(bytes, input_options, &|done| {
-        input.release_before(done.saturating_sub(16 << 20))
-    })
-    .with_context(|| format!("{}", lidar_path.display()))?;
-    // No Velodyne packets: an Ibeo LUX stream in the capture or session?
-    if scan.model.is_none()
-        && let Some(container) = crate::convert_ibeo::detect(&args, bytes)
-    {
-        return crate::convert_ibeo::run(
-            &args,
-            &rig,
-            &lidar_path,
-            &input,
-            container,
-            &navigation,
-            started,
-        );
-    }
     if let Some(err) = &scan.container_error {
         eprintln!(
             "warning: {}: {err}; converting what came before",

@@ -462,11 +462,7 @@ impl RecordPacker {
         let mut units = [0i32; 3];
         for axis in 0..3 {
             let v = xyz[axis] - offset[axis];
-            match round_to_i32(quotient_for_rounding(
-                v,
-                scale[axis],
-                self.inverse_scale[axis],
-            )) {
+            match scaled_to_i32(v, scale[axis], self.inverse_scale[axis]) {
                 Some(u) => units[axis] = u,
                 None => {
                     slab.fault.get_or_insert(SlabFault::OutOfRange {
@@ -485,11 +481,16 @@ impl RecordPacker {
         let returns = fields.return_number & 0x0F;
         slab.by_return[usize::from(returns)] += 1;
         // 0.006° units, clamped to ±180°; NaN stores 0.
-        let angle = round_to_i32(
-            quotient_for_rounding(f64::from(fields.scan_angle_deg), 0.006, 1.0 / 0.006)
-                .clamp(-30_000.0, 30_000.0),
-        )
-        .unwrap_or(0) as i16;
+        // (Rounding is monotonic and the bounds are integers: clamping the
+        // rounded value is clamping the quotient, then rounding.)
+        let degrees = f64::from(fields.scan_angle_deg);
+        let angle = match scaled_to_i32(degrees, 0.006, 1.0 / 0.006) {
+            Some(units) => units.clamp(-30_000, 30_000),
+            None => round_to_i32(
+                quotient_for_rounding(degrees, 0.006, 1.0 / 0.006).clamp(-30_000.0, 30_000.0),
+            )
+            .unwrap_or(0),
+        } as i16;
         let mut r = [0u8; FORMAT6_RECORD_LEN];
         r[0..4].copy_from_slice(&units[0].to_le_bytes());
         r[4..8].copy_from_slice(&units[1].to_le_bytes());
@@ -1127,6 +1128,29 @@ fn write_tail_and_header(file: &mut File, tail: &[u8], head: &[u8]) -> std::io::
     Ok(())
 }
 
+/// `round_to_i32(v / s)`, computed without a division or a float-to-integer
+/// conversion in the common case: with `q = v * inverse`, adding 1.5·2⁵²
+/// puts the integer nearest to `q` in the low bits of the sum (exact for
+/// |q| < 2⁵¹), and when `q` is farther than 1e-5 from a tie that nearest
+/// integer is the half-away-from-zero rounding of the quotient too (see
+/// [`quotient_for_rounding`]). Anything else takes the exact path. Same
+/// stored integer as `round_to_i32(v / s)`, always.
+#[inline(always)]
+fn scaled_to_i32(v: f64, s: f64, inverse: f64) -> Option<i32> {
+    const SHIFTER: f64 = 6_755_399_441_055_744.0; // 1.5 · 2⁵²
+    let q = v * inverse;
+    if q.abs() < 3.0e9 {
+        let shifted = q + SHIFTER;
+        let nearest = shifted - SHIFTER; // exact: an integer below 2⁵¹
+        let rest = q - nearest; // exact, in [−½, ½]
+        if 0.5 - rest.abs() > 1.0e-5 {
+            let n = shifted.to_bits() as i64 - SHIFTER.to_bits() as i64;
+            return i32::try_from(n).ok();
+        }
+    }
+    round_to_i32(quotient_for_rounding(v, s, inverse))
+}
+
 /// `v / s`, or `v * inverse` (`inverse` = 1/s rounded, or NaN) when that
 /// rounds to the same integer: the product is within 2 ulp (< 1e-6 below
 /// 3e9) of the quotient, so unless its fraction is within 1e-5 of ½ both
@@ -1403,6 +1427,7 @@ mod tests {
             for v in cases {
                 let fast = round_to_i32(quotient_for_rounding(v, s, inverse));
                 assert_eq!(fast, round_to_i32(v / s), "{v:?} / {s}");
+                assert_eq!(scaled_to_i32(v, s, inverse), fast, "{v:?} / {s}");
             }
         }
         // A scale without a usable inverse: the division alone.
@@ -1411,6 +1436,22 @@ mod tests {
             round_to_i32(quotient_for_rounding(tiny, tiny, f64::NAN)),
             Some(1)
         );
+        assert_eq!(scaled_to_i32(tiny, tiny, f64::NAN), Some(1));
+        // Near ties and past the i32 range on either side.
+        for (v, expected) in [
+            (2.5, Some(3)),
+            (-2.5, Some(-3)),
+            (2.499_999_9, Some(2)),
+            (-0.499_999_999, Some(0)),
+            (2_147_483_647.4, Some(i32::MAX)),
+            (2_147_483_647.6, None),
+            (-2_147_483_648.4, Some(i32::MIN)),
+            (-2_147_483_648.6, None),
+            (2.9e9, None),
+            (-2.9e9, None),
+        ] {
+            assert_eq!(scaled_to_i32(v, 1.0, 1.0), expected, "{v}");
+        }
     }
 
     #[test]
