@@ -15,6 +15,7 @@ pub mod records;
 pub mod stats;
 pub mod time;
 
+pub mod lz4_frame;
 pub mod mcap;
 pub mod pcap;
 pub mod ros2;

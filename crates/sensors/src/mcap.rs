@@ -930,7 +930,16 @@ impl<'a> SessionReader<'a> {
                 }
             }
             "lz4" | "zstd" => {
-                self.decompress(compression, records, uncompressed_size, record.offset)?;
+                // The frame's own checksums only when no CRC covers the records.
+                let verify = uncompressed_crc == 0;
+                self.decompress(
+                    compression,
+                    records,
+                    records_offset,
+                    uncompressed_size,
+                    record.offset,
+                    verify,
+                )?;
                 ChunkSource::Buffer
             }
             other => {
@@ -972,8 +981,10 @@ impl<'a> SessionReader<'a> {
         &mut self,
         compression: &str,
         compressed: &[u8],
+        compressed_offset: u64,
         size: u64,
         offset: u64,
+        verify_lz4_checksums: bool,
     ) -> Result<()> {
         let what = "MCAP chunk";
         if size > MAX_CHUNK_BYTES {
@@ -983,7 +994,6 @@ impl<'a> SessionReader<'a> {
                 reason: format!("chunk of {size} bytes uncompressed (limit {MAX_CHUNK_BYTES})"),
             });
         }
-        self.buffer.clear();
         let bad = |e: std::io::Error| Error::Malformed {
             what,
             offset,
@@ -993,13 +1003,18 @@ impl<'a> SessionReader<'a> {
         let limit = size.saturating_add(1);
         match compression {
             "lz4" => {
-                let decoder = lz4::Decoder::new(compressed).map_err(bad)?;
-                decoder
-                    .take(limit)
-                    .read_to_end(&mut self.buffer)
-                    .map_err(bad)?;
+                // Block by block into the buffer (no frame-decoder copies),
+                // at most the declared size.
+                crate::lz4_frame::decompress_frames(
+                    compressed,
+                    compressed_offset,
+                    size as usize,
+                    verify_lz4_checksums,
+                    &mut self.buffer,
+                )?;
             }
             _ => {
+                self.buffer.clear();
                 let decoder = zstd::stream::read::Decoder::with_buffer(compressed).map_err(bad)?;
                 decoder
                     .take(limit)
