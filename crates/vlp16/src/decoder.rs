@@ -429,7 +429,7 @@ impl Decoder {
         }
 
         let packet_time_s = time_base_s + f64::from(packet.timestamp_us()) * 1e-6;
-        out.reserve(azimuth_blocks * CHANNELS_PER_BLOCK * stride);
+        let mut staged = StagedPoints::new();
 
         let returns = self.config.returns;
         for k in 0..azimuth_blocks {
@@ -466,7 +466,7 @@ impl Decoder {
                     if raw == 0 {
                         counts.zero_distance += 1;
                     } else {
-                        self.emit(&firing, raw, a.reflectivity, 1, 1, out, &mut counts);
+                        self.emit(&firing, raw, a.reflectivity, 1, 1, &mut staged, &mut counts);
                     }
                     continue;
                 }
@@ -479,7 +479,7 @@ impl Decoder {
                 if d_last != 0 && (d_last, i_last) == (d_strong, i_strong) {
                     // One echo reported twice: one point.
                     counts.merged_duplicates += 1;
-                    self.emit(&firing, d_last, i_last, 1, 1, out, &mut counts);
+                    self.emit(&firing, d_last, i_last, 1, 1, &mut staged, &mut counts);
                     continue;
                 }
                 let both = d_last != 0 && d_strong != 0;
@@ -492,7 +492,15 @@ impl Decoder {
                 };
                 if d_last != 0 {
                     if returns != ReturnSelection::Strongest {
-                        self.emit(&firing, d_last, i_last, last_number, n, out, &mut counts);
+                        self.emit(
+                            &firing,
+                            d_last,
+                            i_last,
+                            last_number,
+                            n,
+                            &mut staged,
+                            &mut counts,
+                        );
                     } else {
                         counts.unselected += 1;
                     }
@@ -505,7 +513,7 @@ impl Decoder {
                             i_strong,
                             strong_number,
                             n,
-                            out,
+                            &mut staged,
                             &mut counts,
                         );
                     } else {
@@ -514,6 +522,7 @@ impl Decoder {
                 }
             }
         }
+        staged.drain_into(out);
         Ok(counts)
     }
 
@@ -527,7 +536,7 @@ impl Decoder {
         reflectivity: u8,
         return_number: u8,
         number_of_returns: u8,
-        out: &mut PointBatch,
+        out: &mut StagedPoints,
         counts: &mut DecodeCounts,
     ) {
         let laser = firing.laser;
@@ -656,6 +665,38 @@ fn fit_rotation(positions: &[f64], azimuths: &[f64]) -> Rotation {
         start_cdeg: mean_a - slope * mean_k,
         step_cdeg: slope,
         gap: false,
+    }
+}
+
+/// The returns of one packet, gathered before they go into the batch
+/// column by column ([`PointBatch::extend_from_points`]): ten pushes per
+/// point cost more than the rest of the decoding. The buffer is the
+/// thread's, reused from packet to packet.
+struct StagedPoints {
+    points: Vec<SensorPoint>,
+}
+
+std::thread_local! {
+    static STAGING: std::cell::Cell<Vec<SensorPoint>> = const { std::cell::Cell::new(Vec::new()) };
+}
+
+impl StagedPoints {
+    fn new() -> StagedPoints {
+        let mut points = STAGING.take();
+        points.clear();
+        points.reserve(BLOCKS_PER_PACKET * CHANNELS_PER_BLOCK);
+        StagedPoints { points }
+    }
+
+    #[inline(always)]
+    fn push(&mut self, p: SensorPoint) {
+        self.points.push(p);
+    }
+
+    /// Appends the points to `out`, and gives the buffer back to the thread.
+    fn drain_into(self, out: &mut PointBatch) {
+        out.extend_from_points(&self.points);
+        STAGING.set(self.points);
     }
 }
 

@@ -3,7 +3,7 @@
 
 /// One decoded return in the LiDAR frame (REP-103: x forward, y left, z up,
 /// origin at the optical centre).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct SensorPoint {
     /// x (forward), metres.
     pub x: f32,
@@ -125,6 +125,24 @@ impl PointBatch {
         self.number_of_returns.push(p.number_of_returns);
     }
 
+    /// Appends points, column by column (one tight copy loop per column
+    /// instead of ten pushes per point).
+    pub fn extend_from_points(&mut self, points: &[SensorPoint]) {
+        self.x.extend(points.iter().map(|p| p.x));
+        self.y.extend(points.iter().map(|p| p.y));
+        self.z.extend(points.iter().map(|p| p.z));
+        self.time_s.extend(points.iter().map(|p| p.time_s));
+        self.intensity.extend(points.iter().map(|p| p.intensity));
+        self.ring.extend(points.iter().map(|p| p.ring));
+        self.azimuth_deg
+            .extend(points.iter().map(|p| p.azimuth_deg));
+        self.range_m.extend(points.iter().map(|p| p.range_m));
+        self.return_number
+            .extend(points.iter().map(|p| p.return_number));
+        self.number_of_returns
+            .extend(points.iter().map(|p| p.number_of_returns));
+    }
+
     /// Appends all points of another batch.
     pub fn extend_from(&mut self, other: &PointBatch) {
         self.x.extend_from_slice(&other.x);
@@ -159,5 +177,40 @@ impl PointBatch {
     /// Iterates over the points.
     pub fn iter(&self) -> impl ExactSizeIterator<Item = SensorPoint> + '_ {
         (0..self.len()).map(|i| self.get(i).expect("index below len"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn points_extended_column_by_column_are_the_points_pushed() {
+        let points: Vec<SensorPoint> = (0..1000u16)
+            .map(|i| SensorPoint {
+                x: f32::from(i) * 0.5,
+                y: -f32::from(i),
+                z: f32::from(i % 7),
+                time_s: 1.0e9 + f64::from(i) * 1e-6,
+                intensity: (i % 256) as u8,
+                ring: i % 16,
+                azimuth_deg: f32::from(i % 360),
+                range_m: 1.0 + f32::from(i),
+                return_number: 1 + (i % 2) as u8,
+                number_of_returns: 2,
+            })
+            .collect();
+        let mut pushed = PointBatch::default();
+        let mut extended = PointBatch::default();
+        pushed.push(points[0]);
+        extended.push(points[0]);
+        for p in &points[1..] {
+            pushed.push(*p);
+        }
+        extended.extend_from_points(&points[1..600]);
+        extended.extend_from_points(&[]);
+        extended.extend_from_points(&points[600..]);
+        assert_eq!(pushed, extended);
+        assert!(extended.iter().eq(points.iter().copied()));
     }
 }
