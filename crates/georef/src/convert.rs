@@ -35,7 +35,7 @@ use crate::time_sync::{
     retime_fixes, stamp_attitudes_on_receipt, stamp_fixes_on_receipt,
 };
 use crate::trajectory::{
-    LinearPoseSpan, NoPose, OrientationInterp, PoseTrack, PositionInterp, TrackConfig, TrackStats,
+    MountedPoseSpan, NoPose, OrientationInterp, PoseTrack, PositionInterp, TrackConfig, TrackStats,
 };
 use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
 use sensors::records::{AttitudeSample, PositionFix};
@@ -272,7 +272,7 @@ impl GeorefChain {
         // SLERP poses come as short spans linear in time, exact at both
         // ends and within micrometres in between (PoseCursor::linear_span):
         // two exact poses per 100 µs instead of one per point.
-        let mut span: Option<LinearPoseSpan> = None;
+        let mut span: Option<MountedPoseSpan> = None;
         for i in 0..batch.len() {
             let p_lidar = Vector3::new(
                 f64::from(batch.x[i]),
@@ -280,18 +280,18 @@ impl GeorefChain {
                 f64::from(batch.z[i]),
             );
             let t = batch.time_s[i];
-            let p_vehicle = self.mount * p_lidar + self.lever_arm_m;
             let pose = match self.orientation {
                 OrientationInterp::Slerp => match span {
                     Some(s) if s.contains(t) => Ok(s),
                     _ => cursor
                         .linear_span(t, POSE_SPAN_S)
+                        .map(|s| s.mounted(self.mount.matrix(), &self.lever_arm_m))
                         .inspect(|s| span = Some(*s)),
                 }
-                .map(|s| s.vehicle_to_world(t, &p_vehicle)),
+                .map(|s| s.sensor_to_world(t, &p_lidar)),
                 OrientationInterp::LinearBlendOfRotatedPoints => cursor
                     .interpolate(t, self.orientation)
-                    .map(|p| p.vehicle_to_world(&p_vehicle)),
+                    .map(|p| p.vehicle_to_world(&(self.mount * p_lidar + self.lever_arm_m))),
             };
             let enu = match pose {
                 Ok(p) => p,

@@ -974,6 +974,56 @@ impl LinearPoseSpan {
         let r = self.rotation + self.rotation_rate * s;
         self.position_enu_m + self.position_rate * s + r * p_vehicle
     }
+
+    /// The span with a fixed mounting folded in: for points in a sensor
+    /// frame with `p_vehicle = mount · p + lever_arm_m` (FLU, metres), the
+    /// products with the span's rotations are taken once per span instead
+    /// of once per point.
+    pub fn mounted(&self, mount: &Matrix3<f64>, lever_arm_m: &Vector3<f64>) -> MountedPoseSpan {
+        MountedPoseSpan {
+            start_s: self.start_s,
+            end_s: self.end_s,
+            inv_len: self.inv_len,
+            rotation: self.rotation * mount,
+            rotation_rate: self.rotation_rate * mount,
+            offset_m: self.position_enu_m + self.rotation * lever_arm_m,
+            offset_rate: self.position_rate + self.rotation_rate * lever_arm_m,
+        }
+    }
+}
+
+/// A [`LinearPoseSpan`] with a sensor's mounting folded in
+/// ([`LinearPoseSpan::mounted`]): `world = c₀ + A·p + s·(c₁ + B·p)` for a
+/// point `p` in the sensor frame, the same map up to rounding.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MountedPoseSpan {
+    /// First GPS time of the span, seconds.
+    pub start_s: f64,
+    /// Last GPS time of the span, seconds.
+    pub end_s: f64,
+    inv_len: f64,
+    rotation: Matrix3<f64>,
+    rotation_rate: Matrix3<f64>,
+    offset_m: Vector3<f64>,
+    offset_rate: Vector3<f64>,
+}
+
+impl MountedPoseSpan {
+    /// Whether `t_s` (GPS seconds) is inside the span.
+    #[inline(always)]
+    pub fn contains(&self, t_s: f64) -> bool {
+        t_s >= self.start_s && t_s <= self.end_s
+    }
+
+    /// ENU position (metres) at `t_s` of a point in the sensor frame
+    /// (metres); `t_s` must be inside the span.
+    #[inline(always)]
+    pub fn sensor_to_world(&self, t_s: f64, p_sensor: &Vector3<f64>) -> Vector3<f64> {
+        let s = (t_s - self.start_s) * self.inv_len;
+        self.offset_m
+            + self.rotation * p_sensor
+            + (self.offset_rate + self.rotation_rate * p_sensor) * s
+    }
 }
 
 /// Fast pose queries on a [`PoseTrack`] at nearly sorted times: the cursor

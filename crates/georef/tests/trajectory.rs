@@ -787,6 +787,12 @@ fn linear_pose_spans_stay_within_micrometres_of_the_exact_pose() {
     let point = Vector3::new(40.0, -25.0, 3.0); // 47 m from the VRP
     let mut span = None;
     let mut worst = 0.0f64;
+    let mount = UnitQuaternion::from_euler_angles(0.3, -1.2, 2.0)
+        .to_rotation_matrix()
+        .into_inner();
+    let lever = Vector3::new(0.4, -0.2, 1.7);
+    let sensor_point = Vector3::new(-12.0, 30.0, -4.0);
+    let mut worst_mounted = 0.0f64;
     let mut t = T0 + 0.000_3;
     while t < T0 + 2.9 {
         let s = match span {
@@ -801,6 +807,10 @@ fn linear_pose_spans_stay_within_micrometres_of_the_exact_pose() {
         let a = s.vehicle_to_world(t, &point);
         let b = exact.pose_at(t).unwrap().vehicle_to_world(&point);
         worst = worst.max((a - b).norm());
+        // The mounting folded into the span: the same map up to rounding.
+        let c = s.mounted(&mount, &lever).sensor_to_world(t, &sensor_point);
+        worst_mounted =
+            worst_mounted.max((c - s.vehicle_to_world(t, &(mount * sensor_point + lever))).norm());
         t += 2.304e-6 * 7.0;
     }
     // d·φ²/8 with φ the turn over 100 µs: 2π rad/s plus the jitter's
@@ -813,6 +823,7 @@ fn linear_pose_spans_stay_within_micrometres_of_the_exact_pose() {
         bound * 1e6
     );
     assert!(worst < bound, "{worst} m");
+    assert!(worst_mounted < 1e-11, "{worst_mounted} m");
     // Outside the track or across a gap, a span is refused as a pose is.
     assert_eq!(spans.linear_span(T0 - 1.0, 1e-4), Err(NoPose::OutsideTrack));
 }
