@@ -7,7 +7,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, ValueEnum};
 use georef::capture_scan::{CaptureScan, scan_capture_with_progress};
 use georef::convert::{ConvertOptions, ConvertSummary, HourSource, convert};
-use georef::navigation::{Navigation, read_log, read_session};
+use georef::navigation::{Navigation, read_log, read_session_with_progress};
 use georef::rig::{GnssFormat, ImuFormat, Rig};
 use georef::trajectory::{OrientationInterp, PositionInterp};
 use georef::velodyne_input::InputOptions;
@@ -150,7 +150,11 @@ pub(crate) fn read_navigation_file(
     let nav = if format == Some(Format::Mcap)
         || sensors::detect::container_magic(bytes) == Some(Format::Mcap)
     {
-        read_session(bytes)
+        // Pages behind the reading point leave the resident set (an hour's
+        // session is larger than the memory budget).
+        read_session_with_progress(bytes, &|done| {
+            input.release_before(done.saturating_sub(16 << 20))
+        })
     } else {
         read_log(bytes, format, sbet_week)
     };

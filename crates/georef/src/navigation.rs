@@ -126,9 +126,21 @@ pub fn read_log(
 /// channels, with host receive times; ROS 2 `sensor_msgs` Imu/NavSatFix):
 /// every message through a [`SessionNavigation`], in file order.
 pub fn read_session(bytes: &[u8]) -> Result<Navigation> {
+    read_session_with_progress(bytes, &|_| {})
+}
+
+/// [`read_session`], telling `progress` the file offset reached every few
+/// thousand messages (so a caller can show a bar or release the pages
+/// behind it).
+pub fn read_session_with_progress(bytes: &[u8], progress: &dyn Fn(u64)) -> Result<Navigation> {
     let mut reader = SessionReader::new(bytes)?;
     let mut session = SessionNavigation::new();
+    let mut messages = 0u64;
     while let Some(message) = reader.next_message() {
+        messages += 1;
+        if messages.is_multiple_of(4096) {
+            progress(message.file_offset);
+        }
         session.push(
             &message.channel.stream,
             message.data,
