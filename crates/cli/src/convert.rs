@@ -191,7 +191,7 @@ pub(crate) fn load_navigation(
 /// What the first pass over the LiDAR input found.
 enum LidarScan {
     /// Velodyne packets, scanned.
-    Velodyne(CaptureScan),
+    Velodyne(Box<CaptureScan>),
     /// An Ibeo LUX capture (rig `model = "LUX4"`, or Ibeo messages and no
     /// Velodyne packets).
     Ibeo(georef::ibeo_input::IbeoContainer),
@@ -219,7 +219,7 @@ fn scan_lidar(
     {
         return Ok(LidarScan::Ibeo(container));
     }
-    Ok(LidarScan::Velodyne(scan))
+    Ok(LidarScan::Velodyne(Box::new(scan)))
 }
 
 pub fn run(args: ConvertArgs) -> Result<()> {
@@ -285,7 +285,7 @@ pub fn run(args: ConvertArgs) -> Result<()> {
     let input = input?;
     let bytes = input.bytes();
     let scan = match lidar? {
-        LidarScan::Velodyne(scan) => scan,
+        LidarScan::Velodyne(scan) => *scan,
         LidarScan::Ibeo(container) => {
             return crate::convert_ibeo::run(
                 &args,
