@@ -328,30 +328,61 @@ pub fn run(args: ConvertArgs) -> Result<()> {
     };
     // The scan touched every page; converting reads them again in order.
     input.release_before(u64::MAX);
+    convert_and_filter(
+        &args,
+        &lidar_path,
+        &input,
+        started,
+        |output, progress| {
+            convert(
+                bytes,
+                &scan,
+                &navigation,
+                &rig,
+                &options,
+                output,
+                args.trajectory_out.as_deref(),
+                progress,
+            )
+        },
+        |summary, elapsed| summary_json(&args, &lidar_path, &navigation, summary, elapsed),
+        |summary, elapsed| print_summary(&args, summary, &navigation, elapsed),
+    )
+}
+
+/// What converting any LiDAR shares: with filters, the cloud goes to an
+/// intermediate file beside the output (same extension, so the same format)
+/// that is filtered into the output; a progress bar over the input's bytes
+/// (its pages released 16 MiB behind, the decoding context); then the JSON
+/// report or the printed summary, with the filters' counts.
+pub(crate) fn convert_and_filter<S, E>(
+    args: &ConvertArgs,
+    lidar_path: &Path,
+    input: &InputBytes,
+    started: Instant,
+    convert: impl FnOnce(&Path, &(dyn Fn(u64) + Sync)) -> std::result::Result<S, E>,
+    report: impl FnOnce(&S, f64) -> serde_json::Value,
+    print: impl FnOnce(&S, f64),
+) -> Result<()>
+where
+    E: std::error::Error + Send + Sync + 'static,
+{
     let filter_config = args.filters.config()?;
-    // With filters, convert writes an intermediate cloud beside the output
-    // (same extension, so the same format) and filters it into the output.
     let unfiltered = filter_config.as_ref().map(|_| {
         let mut name = args.output.file_name().unwrap_or_default().to_os_string();
         name.push(".unfiltered.");
         name.push(args.output.extension().unwrap_or_default());
         args.output.with_file_name(name)
     });
-    let bar = bytes_bar(bytes.len() as u64, args.quiet || args.json, "convert");
-    let summary = convert(
-        bytes,
-        &scan,
-        &navigation,
-        &rig,
-        &options,
-        unfiltered.as_deref().unwrap_or(&args.output),
-        args.trajectory_out.as_deref(),
-        &|done| {
-            bar.set_position(done);
-            // Keep 16 MiB behind the reading point (decoding context).
-            input.release_before(done.saturating_sub(16 << 20));
-        },
-    )
+    let bar = bytes_bar(
+        input.bytes().len() as u64,
+        args.quiet || args.json,
+        "convert",
+    );
+    let summary = convert(unfiltered.as_deref().unwrap_or(&args.output), &|done| {
+        bar.set_position(done);
+        input.release_before(done.saturating_sub(16 << 20));
+    })
     .with_context(|| {
         format!(
             "converting {} into {}",
@@ -375,15 +406,15 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         _ => None,
     };
     let elapsed = started.elapsed().as_secs_f64();
-    let mut report = summary_json(&args, &lidar_path, &navigation, &summary, elapsed);
-    if let Some((config, f)) = &filtered {
-        report["filter"] = crate::filter::summary_json(f, config);
-        report["points_out"] = serde_json::json!(f.points_out);
-    }
     if args.json {
+        let mut report = report(&summary, elapsed);
+        if let Some((config, f)) = &filtered {
+            report["filter"] = crate::filter::summary_json(f, config);
+            report["points_out"] = json!(f.points_out);
+        }
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        print_summary(&args, &summary, &navigation, elapsed);
+        print(&summary, elapsed);
         if let Some((config, f)) = &filtered {
             crate::filter::print_summary(f, config);
         }

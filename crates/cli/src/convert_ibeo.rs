@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use georef::ibeo_convert::{IbeoConvertOptions, IbeoConvertSummary, IbeoTimeSource, convert_ibeo};
 use georef::ibeo_input::{IbeoContainer, IbeoInputOptions, detect_ibeo};
 use georef::navigation::Navigation;
@@ -15,7 +15,6 @@ use serde_json::json;
 use crate::convert::{ConvertArgs, InterpArg, PositionArg};
 use crate::decode::LayerOrderArg;
 use crate::input::InputBytes;
-use crate::progress::bytes_bar;
 
 fn input_options(args: &ConvertArgs) -> IbeoInputOptions {
     IbeoInputOptions {
@@ -78,64 +77,26 @@ pub fn run(
             LayerOrderArg::Layer0Highest => ibeo::LayerOrder::Layer0Highest,
         },
     };
-    let filter_config = args.filters.config()?;
-    let unfiltered = filter_config.as_ref().map(|_| {
-        let mut name = args.output.file_name().unwrap_or_default().to_os_string();
-        name.push(".unfiltered.");
-        name.push(args.output.extension().unwrap_or_default());
-        args.output.with_file_name(name)
-    });
-    let bar = bytes_bar(bytes.len() as u64, args.quiet || args.json, "convert");
-    let summary = convert_ibeo(
-        bytes,
-        container,
-        navigation,
-        rig,
-        &options,
-        unfiltered.as_deref().unwrap_or(&args.output),
-        args.trajectory_out.as_deref(),
-        &|done| {
-            bar.set_position(done);
-            input.release_before(done.saturating_sub(16 << 20));
+    crate::convert::convert_and_filter(
+        args,
+        lidar_path,
+        input,
+        started,
+        |output, progress| {
+            convert_ibeo(
+                bytes,
+                container,
+                navigation,
+                rig,
+                &options,
+                output,
+                args.trajectory_out.as_deref(),
+                progress,
+            )
         },
+        |summary, elapsed| summary_json(args, lidar_path, navigation, summary, elapsed),
+        |summary, elapsed| print_summary(args, summary, navigation, elapsed),
     )
-    .with_context(|| {
-        format!(
-            "converting {} into {}",
-            lidar_path.display(),
-            args.output.display()
-        )
-    })?;
-    bar.finish_and_clear();
-    let filtered = match (&filter_config, &unfiltered) {
-        (Some(config), Some(path)) => {
-            let result = crate::filter::run_filters(
-                path,
-                &args.output,
-                config,
-                &args.filters.tiles(),
-                args.quiet || args.json,
-            );
-            let _ = std::fs::remove_file(path);
-            Some((config, result?))
-        }
-        _ => None,
-    };
-    let elapsed = started.elapsed().as_secs_f64();
-    let mut report = summary_json(args, lidar_path, navigation, &summary, elapsed);
-    if let Some((config, f)) = &filtered {
-        report["filter"] = crate::filter::summary_json(f, config);
-        report["points_out"] = json!(f.points_out);
-    }
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        print_summary(args, &summary, navigation, elapsed);
-        if let Some((config, f)) = &filtered {
-            crate::filter::print_summary(f, config);
-        }
-    }
-    Ok(())
 }
 
 fn time_source_name(s: IbeoTimeSource) -> &'static str {
