@@ -846,8 +846,12 @@ impl CloudWriter {
         let drained = if self.laz.is_some() {
             self.pending.extend_from_slice(&slab.bytes);
             self.submit_full_chunks()
-        } else if self.pending.len() + slab.bytes.len() >= FLUSH_BYTES {
-            // Large slabs go straight to the file, after what is pending.
+        } else if slab.bytes.len() >= FLUSH_BYTES / 4
+            || self.pending.len() + slab.bytes.len() >= FLUSH_BYTES
+        {
+            // Large slabs go straight to the file, after what is pending
+            // (copying them into the pending buffer first cost the writer
+            // thread a memcpy of half the cloud).
             self.flush_pending().and_then(|()| {
                 let wrote = self.file().write_all(&slab.bytes);
                 wrote.map_err(|e| self.io_error(e))
