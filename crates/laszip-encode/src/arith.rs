@@ -1,0 +1,304 @@
+//! The LASzip range coder (after Amir Said's FastAC: 32-bit interval,
+//! periodic model updates) writing straight into a reusable byte vector, and
+//! its adaptive symbol and bit models.
+//!
+//! The decoder side (the `laz` crate, LASzip) defines the arithmetic: the
+//! model update schedule, the 15-bit (symbols) and 13-bit (bits)
+//! probability precision, the carry and renormalisation rules and the
+//! bytes `done` appends, all reproduced here exactly so that the streams
+//! decode bit for bit.
+
+/// Renormalise when the interval length falls below this.
+const AC_MIN_LENGTH: u32 = 0x0100_0000;
+/// Interval length at the start of a stream.
+const AC_MAX_LENGTH: u32 = u32::MAX;
+/// Probability bits of a symbol model's cumulative distribution.
+const DM_LENGTH_SHIFT: u32 = 15;
+/// Halve a symbol model's counts above this total.
+const DM_MAX_COUNT: u32 = 1 << DM_LENGTH_SHIFT;
+/// Probability bits of a bit model.
+const BM_LENGTH_SHIFT: u32 = 13;
+/// Halve a bit model's counts above this total.
+const BM_MAX_COUNT: u32 = 1 << BM_LENGTH_SHIFT;
+
+/// An adaptive model of an alphabet of 2..=2048 symbols.
+///
+/// Models are created stale and brought to their initial state (every
+/// symbol counted once) on first use, so that a chunk pays only for the
+/// models it touches.
+#[derive(Debug, Clone)]
+pub(crate) struct SymbolModel {
+    /// Cumulative distribution, scaled to `1 << DM_LENGTH_SHIFT`.
+    distribution: Box<[u32]>,
+    /// Occurrences since the last halving.
+    counts: Box<[u32]>,
+    last_symbol: u32,
+    total_count: u32,
+    update_cycle: u32,
+    until_update: u32,
+    /// False until the first use after a reset.
+    ready: bool,
+}
+
+impl SymbolModel {
+    /// A stale model of `symbols` symbols.
+    pub(crate) fn new(symbols: u32) -> SymbolModel {
+        debug_assert!((2..=2048).contains(&symbols));
+        SymbolModel {
+            distribution: vec![0; symbols as usize].into_boxed_slice(),
+            counts: vec![0; symbols as usize].into_boxed_slice(),
+            last_symbol: symbols - 1,
+            total_count: 0,
+            update_cycle: 0,
+            until_update: 0,
+            ready: false,
+        }
+    }
+
+    /// Marks the model stale: its next use starts from the initial state.
+    #[inline]
+    pub(crate) fn invalidate(&mut self) {
+        self.ready = false;
+    }
+
+    #[cold]
+    fn initialise(&mut self) {
+        let symbols = self.last_symbol + 1;
+        self.counts.fill(1);
+        self.total_count = 0;
+        self.update_cycle = symbols;
+        self.update();
+        self.update_cycle = (symbols + 6) >> 1;
+        self.until_update = self.update_cycle;
+        self.ready = true;
+    }
+
+    fn update(&mut self) {
+        self.total_count += self.update_cycle;
+        if self.total_count > DM_MAX_COUNT {
+            self.total_count = 0;
+            for count in self.counts.iter_mut() {
+                *count = (*count + 1) >> 1;
+                self.total_count += *count;
+            }
+        }
+        let scale = 0x8000_0000u32 / self.total_count;
+        let mut sum = 0u32;
+        for (d, count) in self.distribution.iter_mut().zip(self.counts.iter()) {
+            *d = scale.wrapping_mul(sum) >> (31 - DM_LENGTH_SHIFT);
+            sum += *count;
+        }
+        let symbols = self.last_symbol + 1;
+        self.update_cycle = ((5 * self.update_cycle) >> 2).min((symbols + 6) << 3);
+        self.until_update = self.update_cycle;
+    }
+}
+
+/// An adaptive model of one bit.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct BitModel {
+    bit_0_count: u32,
+    bit_count: u32,
+    bit_0_prob: u32,
+    until_update: u32,
+    update_cycle: u32,
+}
+
+impl Default for BitModel {
+    fn default() -> BitModel {
+        BitModel {
+            bit_0_count: 1,
+            bit_count: 2,
+            bit_0_prob: 1 << (BM_LENGTH_SHIFT - 1),
+            until_update: 4,
+            update_cycle: 4,
+        }
+    }
+}
+
+impl BitModel {
+    fn update(&mut self) {
+        self.bit_count += self.update_cycle;
+        if self.bit_count > BM_MAX_COUNT {
+            self.bit_count = (self.bit_count + 1) >> 1;
+            self.bit_0_count = (self.bit_0_count + 1) >> 1;
+            if self.bit_0_count == self.bit_count {
+                self.bit_count += 1;
+            }
+        }
+        let scale = 0x8000_0000u32 / self.bit_count;
+        self.bit_0_prob = (self.bit_0_count * scale) >> (31 - BM_LENGTH_SHIFT);
+        self.update_cycle = ((5 * self.update_cycle) >> 2).min(64);
+        self.until_update = self.update_cycle;
+    }
+}
+
+/// One arithmetic-coded layer: the interval and the bytes written so far.
+#[derive(Debug)]
+pub(crate) struct ArithmeticEncoder {
+    bytes: Vec<u8>,
+    base: u32,
+    length: u32,
+}
+
+impl ArithmeticEncoder {
+    /// An empty layer.
+    pub(crate) fn new() -> ArithmeticEncoder {
+        ArithmeticEncoder {
+            bytes: Vec::new(),
+            base: 0,
+            length: AC_MAX_LENGTH,
+        }
+    }
+
+    /// Starts a new stream, keeping the byte buffer's allocation.
+    pub(crate) fn reset(&mut self) {
+        self.bytes.clear();
+        self.base = 0;
+        self.length = AC_MAX_LENGTH;
+    }
+
+    /// The layer's bytes (complete after [`ArithmeticEncoder::done`]).
+    pub(crate) fn bytes(&self) -> &[u8] {
+        &self.bytes
+    }
+
+    /// Encodes `symbol` (< the model's symbol count) and adapts the model.
+    #[inline]
+    pub(crate) fn encode_symbol(&mut self, model: &mut SymbolModel, symbol: u32) {
+        if !model.ready {
+            model.initialise();
+        }
+        let s = symbol as usize;
+        let init_base = self.base;
+        if symbol == model.last_symbol {
+            let x = model.distribution[s] * (self.length >> DM_LENGTH_SHIFT);
+            self.base = self.base.wrapping_add(x);
+            self.length -= x;
+        } else {
+            self.length >>= DM_LENGTH_SHIFT;
+            let x = model.distribution[s] * self.length;
+            self.base = self.base.wrapping_add(x);
+            self.length = model.distribution[s + 1] * self.length - x;
+        }
+        if init_base > self.base {
+            self.propagate_carry();
+        }
+        if self.length < AC_MIN_LENGTH {
+            self.renormalise();
+        }
+        model.counts[s] += 1;
+        model.until_update -= 1;
+        if model.until_update == 0 {
+            model.update();
+        }
+    }
+
+    /// Encodes one bit (0 or 1) and adapts the model.
+    #[inline]
+    pub(crate) fn encode_bit(&mut self, model: &mut BitModel, bit: u32) {
+        let x = model.bit_0_prob * (self.length >> BM_LENGTH_SHIFT);
+        if bit == 0 {
+            self.length = x;
+            model.bit_0_count += 1;
+        } else {
+            let init_base = self.base;
+            self.base = self.base.wrapping_add(x);
+            self.length -= x;
+            if init_base > self.base {
+                self.propagate_carry();
+            }
+        }
+        if self.length < AC_MIN_LENGTH {
+            self.renormalise();
+        }
+        model.until_update -= 1;
+        if model.until_update == 0 {
+            model.update();
+        }
+    }
+
+    /// Writes the low `bits` (≤ 32) bits of `value` without a model.
+    #[inline]
+    pub(crate) fn write_bits(&mut self, mut bits: u32, mut value: u32) {
+        debug_assert!(bits <= 32 && (bits == 32 || value < (1u32 << bits)));
+        if bits > 19 {
+            self.write_short(value & 0xFFFF);
+            value >>= 16;
+            bits -= 16;
+        }
+        self.write_raw(bits, value);
+    }
+
+    /// Writes a 32-bit value without a model (low half first).
+    pub(crate) fn write_int(&mut self, value: u32) {
+        self.write_short(value & 0xFFFF);
+        self.write_short(value >> 16);
+    }
+
+    #[inline]
+    fn write_short(&mut self, value: u32) {
+        self.write_raw(16, value);
+    }
+
+    #[inline]
+    fn write_raw(&mut self, bits: u32, value: u32) {
+        let init_base = self.base;
+        self.length >>= bits;
+        self.base = self.base.wrapping_add(value.wrapping_mul(self.length));
+        if init_base > self.base {
+            self.propagate_carry();
+        }
+        if self.length < AC_MIN_LENGTH {
+            self.renormalise();
+        }
+    }
+
+    /// Ends the stream: the final interval bytes and the padding the
+    /// decoder's 4-byte look-ahead reads.
+    pub(crate) fn done(&mut self) {
+        let init_base = self.base;
+        let another_byte = if self.length > 2 * AC_MIN_LENGTH {
+            self.base = self.base.wrapping_add(AC_MIN_LENGTH);
+            self.length = AC_MIN_LENGTH >> 1;
+            true
+        } else {
+            self.base = self.base.wrapping_add(AC_MIN_LENGTH >> 1);
+            self.length = AC_MIN_LENGTH >> 9;
+            false
+        };
+        if init_base > self.base {
+            self.propagate_carry();
+        }
+        self.renormalise();
+        self.bytes.extend_from_slice(&[0, 0]);
+        if another_byte {
+            self.bytes.push(0);
+        }
+    }
+
+    /// Adds the carry out of `base` into the bytes already written.
+    #[cold]
+    fn propagate_carry(&mut self) {
+        for byte in self.bytes.iter_mut().rev() {
+            if *byte == 0xFF {
+                *byte = 0;
+            } else {
+                *byte += 1;
+                return;
+            }
+        }
+    }
+
+    #[inline]
+    fn renormalise(&mut self) {
+        loop {
+            self.bytes.push((self.base >> 24) as u8);
+            self.base <<= 8;
+            self.length <<= 8;
+            if self.length >= AC_MIN_LENGTH {
+                break;
+            }
+        }
+    }
+}

@@ -1,0 +1,114 @@
+//! LASzip's integer compressor: a value coded as its corrector (real −
+//! prediction) — first the corrector's bit length `k` in a per-context
+//! model, then the corrector within its interval (one model per `k`, the
+//! bits below the top 8 written raw).
+
+use crate::arith::{ArithmeticEncoder, BitModel, SymbolModel};
+
+/// Correctors of `k` bits above this are split: the top `BITS_HIGH` bits
+/// modelled, the rest raw.
+const BITS_HIGH: u32 = 8;
+
+/// The integer compressor of one quantity (every LAS 1.4 field uses the
+/// default range, i.e. correctors of `bits` bits).
+#[derive(Debug, Clone)]
+pub(crate) struct IntegerCompressor {
+    /// Bit length of the last corrector (read by the next field's context).
+    k: u32,
+    corr_range: u32,
+    corr_min: i32,
+    corr_max: i32,
+    /// Model of `k`, one per context.
+    k_models: Vec<SymbolModel>,
+    /// Model of the corrector when `k` = 0 (the corrector is 0 or 1).
+    corrector_0: BitModel,
+    /// Model of the corrector for `k` = 1..=corr_bits.
+    correctors: Vec<SymbolModel>,
+}
+
+impl IntegerCompressor {
+    /// A compressor of `bits`-bit correctors (1..=32) in `contexts` contexts.
+    pub(crate) fn new(bits: u32, contexts: u32) -> IntegerCompressor {
+        let (corr_bits, corr_range, corr_min, corr_max) = if (1..32).contains(&bits) {
+            let range = 1u32 << bits;
+            let min = -((range / 2) as i32);
+            (bits, range, min, min + (range - 1) as i32)
+        } else {
+            (32, 0, i32::MIN, i32::MAX)
+        };
+        IntegerCompressor {
+            k: 0,
+            corr_range,
+            corr_min,
+            corr_max,
+            k_models: (0..contexts)
+                .map(|_| SymbolModel::new(corr_bits + 1))
+                .collect(),
+            corrector_0: BitModel::default(),
+            correctors: (1..=corr_bits)
+                .map(|i| SymbolModel::new(1 << i.min(BITS_HIGH)))
+                .collect(),
+        }
+    }
+
+    /// Back to the initial state, keeping the allocations.
+    pub(crate) fn reset(&mut self) {
+        self.k = 0;
+        self.corrector_0 = BitModel::default();
+        self.k_models.iter_mut().for_each(SymbolModel::invalidate);
+        self.correctors.iter_mut().for_each(SymbolModel::invalidate);
+    }
+
+    /// Bit length of the last corrector.
+    #[inline]
+    pub(crate) fn k(&self) -> u32 {
+        self.k
+    }
+
+    /// Codes `real` as its difference to `prediction`, in `context`.
+    #[inline]
+    pub(crate) fn compress(
+        &mut self,
+        encoder: &mut ArithmeticEncoder,
+        prediction: i32,
+        real: i32,
+        context: u32,
+    ) {
+        let mut c = real.wrapping_sub(prediction);
+        // Fold into [corr_min, corr_max].
+        if c < self.corr_min {
+            c = c.wrapping_add(self.corr_range as i32);
+        } else if c > self.corr_max {
+            c = c.wrapping_sub(self.corr_range as i32);
+        }
+        // The tightest interval [-(2^k - 1), 2^k] holding c.
+        let magnitude = if c <= 0 {
+            c.wrapping_neg() as u32
+        } else {
+            (c - 1) as u32
+        };
+        let k = 32 - magnitude.leading_zeros();
+        self.k = k;
+        encoder.encode_symbol(&mut self.k_models[context as usize], k);
+        if k == 0 {
+            // c is 0 or 1.
+            encoder.encode_bit(&mut self.corrector_0, c as u32);
+        } else if k < 32 {
+            // Into [0, 2^k - 1].
+            let c = if c >= 0 {
+                (c - 1) as u32
+            } else {
+                c.wrapping_add(((1u32 << k) - 1) as i32) as u32
+            };
+            let model = &mut self.correctors[(k - 1) as usize];
+            if k <= BITS_HIGH {
+                encoder.encode_symbol(model, c);
+            } else {
+                let low_bits = k - BITS_HIGH;
+                encoder.encode_symbol(model, c >> low_bits);
+                encoder.write_bits(low_bits, c & ((1u32 << low_bits) - 1));
+            }
+        }
+        // k = 32: c is i32::MIN, fully described by k.
+    }
+}

@@ -1,0 +1,250 @@
+//! A fast encoder of LASzip layered chunks for LAS 1.4 point format 6
+//! records with extra bytes: the POINT14 v3 item and, when the records
+//! carry extra bytes, the BYTE14 v3 item — the chunk format the `laz` crate
+//! (laz-rs), LASzip and laspy decode.
+//!
+//! One [`ChunkEncoder`] codes chunk after chunk, reusing its models and
+//! layer buffers: no allocation per point, no dynamic dispatch, fields that
+//! never change in a chunk skipped before coding. The chunk layout is
+//! LASzip's: the first record raw, the point count (u32), the byte size of
+//! every layer (u32 each: nine for POINT14, one per extra byte), then the
+//! non-empty layers in that order. The chunk table and the LASzip VLR are
+//! the caller's (the `laz` crate writes both).
+//!
+//! The streams are those the `laz` crate's own compressor produces, byte
+//! for byte, with one deliberate difference: a GPS time counts as changed
+//! when its bits change, so that `+0.0` after `-0.0` (equal as numbers) is
+//! kept exactly.
+
+#![deny(unsafe_code, missing_docs)]
+
+mod arith;
+mod byte14;
+mod error;
+mod integer;
+mod point14;
+
+pub use error::{Error, Result};
+
+use byte14::Byte14Encoder;
+use point14::{POINT14_LEN, Point14, Point14Changes, Point14Encoder};
+
+/// Bytes of a point format 6 record before its extra bytes.
+pub const POINT14_RECORD_LEN: usize = POINT14_LEN;
+
+/// What [`ChunkEncoder::encode_chunk`] appended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ChunkSizes {
+    /// Points in the chunk (its chunk table entry's point count).
+    pub points: u64,
+    /// Bytes appended (its chunk table entry's byte count).
+    pub bytes: u64,
+}
+
+/// Encodes LASzip layered chunks of point format 6 records, each
+/// [`POINT14_RECORD_LEN`] bytes followed by `extra_bytes` extra bytes, as
+/// packed in a LAS file.
+///
+/// ```
+/// use laszip_encode::ChunkEncoder;
+/// use laz::record::{LayeredPointRecordDecompressor, RecordDecompressor};
+///
+/// // Three records with 2 extra bytes: x, y, z, intensity, returns, …
+/// let mut records = Vec::new();
+/// for i in 0..3u8 {
+///     let mut r = [0u8; 32];
+///     r[0] = i; // x
+///     r[14] = 0x11; // return 1 of 1
+///     r[22..30].copy_from_slice(&(1.0e9 + f64::from(i)).to_le_bytes());
+///     r[30] = 7 * i; // the extra bytes
+///     records.extend_from_slice(&r);
+/// }
+/// let mut encoder = ChunkEncoder::new(2);
+/// let mut chunk = Vec::new();
+/// let sizes = encoder.encode_chunk(&records, &mut chunk).unwrap();
+/// assert_eq!((sizes.points, sizes.bytes), (3, chunk.len() as u64));
+///
+/// // The laz crate decodes it.
+/// let items = laz::LazItemRecordBuilder::default_for_point_format_id(6, 2).unwrap();
+/// let mut decoder = LayeredPointRecordDecompressor::new(std::io::Cursor::new(chunk));
+/// decoder.set_fields_from(&items).unwrap();
+/// let mut decoded = vec![0u8; records.len()];
+/// decoder.decompress_many(&mut decoded).unwrap();
+/// assert_eq!(decoded, records);
+/// ```
+#[derive(Debug)]
+pub struct ChunkEncoder {
+    extra_bytes: usize,
+    point: Point14Encoder,
+    bytes: Byte14Encoder,
+    /// Per extra byte: does it change in the chunk being coded.
+    bytes_changed: Vec<bool>,
+}
+
+impl ChunkEncoder {
+    /// An encoder of records with `extra_bytes` extra bytes.
+    pub fn new(extra_bytes: usize) -> ChunkEncoder {
+        ChunkEncoder {
+            extra_bytes,
+            point: Point14Encoder::new(),
+            bytes: Byte14Encoder::new(extra_bytes),
+            bytes_changed: vec![false; extra_bytes],
+        }
+    }
+
+    /// Extra bytes per record.
+    pub fn extra_bytes(&self) -> usize {
+        self.extra_bytes
+    }
+
+    /// Bytes per record (30 + extra bytes).
+    pub fn record_len(&self) -> usize {
+        POINT14_RECORD_LEN + self.extra_bytes
+    }
+
+    /// Appends `records` (at least one whole record) to `out` as one
+    /// LASzip layered chunk.
+    pub fn encode_chunk(&mut self, records: &[u8], out: &mut Vec<u8>) -> Result<ChunkSizes> {
+        let record_len = self.record_len();
+        if records.is_empty() {
+            return Err(Error::EmptyChunk);
+        }
+        if !records.len().is_multiple_of(record_len) {
+            return Err(Error::PartialRecord {
+                len: records.len(),
+                record_len,
+            });
+        }
+        let count = records.len() / record_len;
+        let count_field = u32::try_from(count).map_err(|_| Error::TooLarge {
+            what: "point count",
+            value: count,
+        })?;
+        let (first, rest) = records.split_at(record_len);
+        let (first_point, first_extra) = split_record(first)?;
+        let first_point = Point14::unpack(first_point);
+
+        let changes = self.find_changes(first, rest);
+        self.point.start(&first_point, changes);
+        self.bytes.start(
+            first_extra,
+            first_point.scanner_channel(),
+            &self.bytes_changed,
+        );
+        let extra = self.extra_bytes > 0;
+        for record in rest.chunks_exact(record_len) {
+            let (point, extra_bytes) = split_record(record)?;
+            self.point.encode(&Point14::unpack(point));
+            if extra {
+                self.bytes.encode(extra_bytes, self.point.item_context());
+            }
+        }
+
+        let start = out.len();
+        let point_changes = self.point.changes;
+        let l = &mut self.point.layers;
+        let point_layers = [
+            (&mut l.channel_returns_xy, true),
+            (&mut l.z, true),
+            (&mut l.classification, point_changes.classification),
+            (&mut l.flags, point_changes.flags),
+            (&mut l.intensity, point_changes.intensity),
+            (&mut l.scan_angle, point_changes.scan_angle),
+            (&mut l.user_data, point_changes.user_data),
+            (&mut l.point_source, point_changes.point_source),
+            (&mut l.gps_time, point_changes.gps_time),
+        ];
+        let mut sizes = [0u32; 9];
+        for (size, (layer, used)) in sizes.iter_mut().zip(point_layers) {
+            if used {
+                layer.done();
+                *size = layer_size(layer.bytes().len())?;
+            }
+        }
+        out.extend_from_slice(first);
+        out.extend_from_slice(&count_field.to_le_bytes());
+        for size in sizes {
+            out.extend_from_slice(&size.to_le_bytes());
+        }
+        for (layer, &changed) in self.bytes.layers.iter_mut().zip(&self.bytes.changed) {
+            let size = if changed {
+                layer.done();
+                layer_size(layer.bytes().len())?
+            } else {
+                0
+            };
+            out.extend_from_slice(&size.to_le_bytes());
+        }
+        let l = &self.point.layers;
+        for (layer, size) in [
+            &l.channel_returns_xy,
+            &l.z,
+            &l.classification,
+            &l.flags,
+            &l.intensity,
+            &l.scan_angle,
+            &l.user_data,
+            &l.point_source,
+            &l.gps_time,
+        ]
+        .into_iter()
+        .zip(sizes)
+        {
+            if size > 0 {
+                out.extend_from_slice(layer.bytes());
+            }
+        }
+        for (layer, &changed) in self.bytes.layers.iter().zip(&self.bytes.changed) {
+            if changed {
+                out.extend_from_slice(layer.bytes());
+            }
+        }
+        Ok(ChunkSizes {
+            points: count as u64,
+            bytes: (out.len() - start) as u64,
+        })
+    }
+
+    /// Which optional fields and extra bytes differ from the first record
+    /// somewhere in the chunk (exactly those LASzip would find changed
+    /// while coding: a field equal to the first record's value in every
+    /// record never differs from any channel's last value).
+    fn find_changes(&mut self, first: &[u8], rest: &[u8]) -> Point14Changes {
+        let record_len = first.len();
+        let mut changes = Point14Changes::default();
+        let flags = |b: u8| b & 0xCF;
+        self.bytes_changed.fill(false);
+        for record in rest.chunks_exact(record_len) {
+            changes.intensity |= record[12..14] != first[12..14];
+            changes.flags |= flags(record[15]) != flags(first[15]);
+            changes.classification |= record[16] != first[16];
+            changes.user_data |= record[17] != first[17];
+            for (changed, (a, b)) in self
+                .bytes_changed
+                .iter_mut()
+                .zip(record[POINT14_LEN..].iter().zip(&first[POINT14_LEN..]))
+            {
+                *changed |= a != b;
+            }
+        }
+        changes
+    }
+}
+
+/// The point format 6 part and the extra bytes of one whole record.
+#[inline]
+fn split_record(record: &[u8]) -> Result<(&[u8; POINT14_LEN], &[u8])> {
+    record
+        .split_first_chunk::<POINT14_LEN>()
+        .ok_or(Error::PartialRecord {
+            len: record.len(),
+            record_len: POINT14_LEN,
+        })
+}
+
+fn layer_size(len: usize) -> Result<u32> {
+    u32::try_from(len).map_err(|_| Error::TooLarge {
+        what: "layer bytes",
+        value: len,
+    })
+}

@@ -1,0 +1,681 @@
+//! The POINT14 item, version 3: a LAS 1.4 point format 6 record (30 bytes)
+//! coded in nine layers, with one set of models per scanner channel.
+
+use crate::arith::{ArithmeticEncoder, SymbolModel};
+use crate::integer::IntegerCompressor;
+
+/// Bytes of a point format 6 record.
+pub(crate) const POINT14_LEN: usize = 30;
+
+/// GPS time multipliers coded directly, up to this.
+const GPS_MULTI: i32 = 500;
+/// Negative GPS time multipliers coded directly, down to this.
+const GPS_MULTI_MINUS: i32 = -10;
+/// The GPS time symbol for "a new sequence starts (full 64 bits)".
+const GPS_MULTI_CODE_FULL: i32 = GPS_MULTI - GPS_MULTI_MINUS + 1;
+/// Symbols of the GPS time multiplier model.
+const GPS_MULTI_TOTAL: u32 = (GPS_MULTI - GPS_MULTI_MINUS + 5) as u32;
+
+/// The return-map context (6 values) by number of returns and return number.
+const NUMBER_RETURN_MAP_6CTX: [[u8; 16]; 16] = [
+    [0, 1, 2, 3, 4, 5, 3, 4, 4, 5, 5, 5, 5, 5, 5, 5],
+    [1, 0, 1, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3],
+    [2, 1, 2, 4, 4, 4, 4, 4, 4, 4, 4, 3, 3, 3, 3, 3],
+    [3, 3, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4],
+    [4, 3, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4],
+    [5, 3, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4],
+    [3, 3, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4, 4],
+    [4, 3, 4, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4, 4],
+    [4, 3, 4, 4, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4, 4],
+    [5, 3, 4, 4, 4, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4, 4],
+    [5, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 4, 4, 4, 4, 4],
+    [5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 4, 4, 4],
+    [5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 4, 4],
+    [5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5, 4],
+    [5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5, 5],
+    [5, 3, 3, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 4, 5, 5],
+];
+
+/// The return-level context (8 values) by number of returns and return number.
+const NUMBER_RETURN_LEVEL_8CT: [[u8; 16]; 16] = [
+    [0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7, 7, 7, 7, 7],
+    [1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7, 7, 7, 7],
+    [2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7, 7, 7],
+    [3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7, 7],
+    [4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7, 7],
+    [5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7, 7],
+    [6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7, 7],
+    [7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7, 7],
+    [7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6, 7],
+    [7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5, 6],
+    [7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4, 5],
+    [7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3, 4],
+    [7, 7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2, 3],
+    [7, 7, 7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1, 2],
+    [7, 7, 7, 7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0, 1],
+    [7, 7, 7, 7, 7, 7, 7, 7, 7, 6, 5, 4, 3, 2, 1, 0],
+];
+
+/// A point format 6 record, unpacked.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct Point14 {
+    pub(crate) x: i32,
+    pub(crate) y: i32,
+    pub(crate) z: i32,
+    pub(crate) intensity: u16,
+    /// Byte 14: return number (bits 0–3), number of returns (bits 4–7).
+    pub(crate) returns: u8,
+    /// Byte 15: classification flags (0–3), scanner channel (4–5), scan
+    /// direction (6), edge of flight line (7).
+    pub(crate) flags: u8,
+    pub(crate) classification: u8,
+    pub(crate) user_data: u8,
+    pub(crate) scan_angle: i16,
+    pub(crate) point_source: u16,
+    /// The GPS time's IEEE 754 bits.
+    pub(crate) gps_time: i64,
+    /// Whether the GPS time changed from the point before (same channel).
+    pub(crate) gps_time_changed: bool,
+}
+
+impl Point14 {
+    /// Unpacks the spec's little-endian layout.
+    #[inline]
+    pub(crate) fn unpack(r: &[u8; POINT14_LEN]) -> Point14 {
+        Point14 {
+            x: i32::from_le_bytes([r[0], r[1], r[2], r[3]]),
+            y: i32::from_le_bytes([r[4], r[5], r[6], r[7]]),
+            z: i32::from_le_bytes([r[8], r[9], r[10], r[11]]),
+            intensity: u16::from_le_bytes([r[12], r[13]]),
+            returns: r[14],
+            flags: r[15],
+            classification: r[16],
+            user_data: r[17],
+            scan_angle: i16::from_le_bytes([r[18], r[19]]),
+            point_source: u16::from_le_bytes([r[20], r[21]]),
+            gps_time: i64::from_le_bytes([r[22], r[23], r[24], r[25], r[26], r[27], r[28], r[29]]),
+            gps_time_changed: false,
+        }
+    }
+
+    #[inline]
+    fn return_number(&self) -> u8 {
+        self.returns & 0x0F
+    }
+
+    #[inline]
+    fn number_of_returns(&self) -> u8 {
+        self.returns >> 4
+    }
+
+    #[inline]
+    pub(crate) fn scanner_channel(&self) -> usize {
+        usize::from((self.flags >> 4) & 3)
+    }
+
+    /// Classification flags, scan direction (bit 4) and edge (bit 5).
+    #[inline]
+    fn coded_flags(&self) -> u8 {
+        (self.flags & 0x0F) | ((self.flags >> 2) & 0x30)
+    }
+
+    /// Single (3) / first (1) / last (2) / intermediate (0) return, plus 4
+    /// when the GPS time changed: the context of the next point's change mask.
+    #[inline]
+    fn return_context(&self) -> usize {
+        let r = self.return_number();
+        usize::from(r == 1)
+            + 2 * usize::from(r >= self.number_of_returns())
+            + 4 * usize::from(self.gps_time_changed)
+    }
+}
+
+/// LASzip's streaming median of the last five values (an approximation:
+/// the insertion keeps a sorted window that drifts up or down).
+#[derive(Debug, Clone, Copy)]
+struct Median5 {
+    values: [i32; 5],
+    high: bool,
+}
+
+impl Default for Median5 {
+    fn default() -> Median5 {
+        Median5 {
+            values: [0; 5],
+            high: true,
+        }
+    }
+}
+
+impl Median5 {
+    #[inline]
+    fn get(&self) -> i32 {
+        self.values[2]
+    }
+
+    #[inline]
+    fn add(&mut self, v: i32) {
+        let s = &mut self.values;
+        if self.high {
+            if v < s[2] {
+                s[4] = s[3];
+                s[3] = s[2];
+                if v < s[0] {
+                    s[2] = s[1];
+                    s[1] = s[0];
+                    s[0] = v;
+                } else if v < s[1] {
+                    s[2] = s[1];
+                    s[1] = v;
+                } else {
+                    s[2] = v;
+                }
+            } else {
+                if v < s[3] {
+                    s[4] = s[3];
+                    s[3] = v;
+                } else {
+                    s[4] = v;
+                }
+                self.high = false;
+            }
+        } else if s[2] < v {
+            s[0] = s[1];
+            s[1] = s[2];
+            if s[4] < v {
+                s[2] = s[3];
+                s[3] = s[4];
+                s[4] = v;
+            } else if s[3] < v {
+                s[2] = s[3];
+                s[3] = v;
+            } else {
+                s[2] = v;
+            }
+        } else {
+            if s[1] < v {
+                s[0] = s[1];
+                s[1] = v;
+            } else {
+                s[0] = v;
+            }
+            self.high = true;
+        }
+    }
+}
+
+/// The GPS time sequences of one channel: up to four interleaved
+/// sequences, each with its last time and last difference.
+#[derive(Debug, Clone, Copy, Default)]
+struct GpsSequences {
+    last: usize,
+    next: usize,
+    times: [i64; 4],
+    diffs: [i32; 4],
+    extreme_counter: [i32; 4],
+}
+
+/// Everything one scanner channel's points are coded with.
+#[derive(Debug, Clone)]
+struct ChannelContext {
+    unused: bool,
+    changed_values: Vec<SymbolModel>,
+    scanner_channel: SymbolModel,
+    number_of_returns: Vec<SymbolModel>,
+    return_number: Vec<SymbolModel>,
+    return_number_gps_same: SymbolModel,
+    classification: Vec<SymbolModel>,
+    flags: Vec<SymbolModel>,
+    user_data: Vec<SymbolModel>,
+    gps_multi: SymbolModel,
+    gps_no_diff: SymbolModel,
+    dx: IntegerCompressor,
+    dy: IntegerCompressor,
+    z: IntegerCompressor,
+    intensity: IntegerCompressor,
+    scan_angle: IntegerCompressor,
+    point_source: IntegerCompressor,
+    gps_time: IntegerCompressor,
+    gps: GpsSequences,
+    last_intensity: [u16; 8],
+    x_median: [Median5; 12],
+    y_median: [Median5; 12],
+    last_z: [i32; 8],
+}
+
+fn models(n: usize, symbols: u32) -> Vec<SymbolModel> {
+    (0..n).map(|_| SymbolModel::new(symbols)).collect()
+}
+
+impl ChannelContext {
+    fn new() -> ChannelContext {
+        ChannelContext {
+            unused: true,
+            changed_values: models(8, 128),
+            scanner_channel: SymbolModel::new(3),
+            number_of_returns: models(16, 16),
+            return_number: models(16, 16),
+            return_number_gps_same: SymbolModel::new(13),
+            classification: models(64, 256),
+            flags: models(64, 64),
+            user_data: models(64, 256),
+            gps_multi: SymbolModel::new(GPS_MULTI_TOTAL),
+            gps_no_diff: SymbolModel::new(5),
+            dx: IntegerCompressor::new(32, 2),
+            dy: IntegerCompressor::new(32, 22),
+            z: IntegerCompressor::new(32, 20),
+            intensity: IntegerCompressor::new(16, 4),
+            scan_angle: IntegerCompressor::new(16, 2),
+            point_source: IntegerCompressor::new(16, 1),
+            gps_time: IntegerCompressor::new(32, 9),
+            gps: GpsSequences::default(),
+            last_intensity: [0; 8],
+            x_median: [Median5::default(); 12],
+            y_median: [Median5::default(); 12],
+            last_z: [0; 8],
+        }
+    }
+
+    /// Fresh models, the running state seeded from `last`.
+    fn start_from(&mut self, last: &Point14) {
+        let invalidate = |m: &mut Vec<SymbolModel>| m.iter_mut().for_each(SymbolModel::invalidate);
+        invalidate(&mut self.changed_values);
+        self.scanner_channel.invalidate();
+        invalidate(&mut self.number_of_returns);
+        invalidate(&mut self.return_number);
+        self.return_number_gps_same.invalidate();
+        invalidate(&mut self.classification);
+        invalidate(&mut self.flags);
+        invalidate(&mut self.user_data);
+        self.gps_multi.invalidate();
+        self.gps_no_diff.invalidate();
+        for ic in [
+            &mut self.dx,
+            &mut self.dy,
+            &mut self.z,
+            &mut self.intensity,
+            &mut self.scan_angle,
+            &mut self.point_source,
+            &mut self.gps_time,
+        ] {
+            ic.reset();
+        }
+        self.gps = GpsSequences::default();
+        self.gps.times[0] = last.gps_time;
+        self.last_intensity = [last.intensity; 8];
+        self.x_median = [Median5::default(); 12];
+        self.y_median = [Median5::default(); 12];
+        self.last_z = [last.z; 8];
+        self.unused = false;
+    }
+}
+
+/// The layers of the POINT14 item, in chunk order.
+#[derive(Debug)]
+pub(crate) struct Point14Layers {
+    pub(crate) channel_returns_xy: ArithmeticEncoder,
+    pub(crate) z: ArithmeticEncoder,
+    pub(crate) classification: ArithmeticEncoder,
+    pub(crate) flags: ArithmeticEncoder,
+    pub(crate) intensity: ArithmeticEncoder,
+    pub(crate) scan_angle: ArithmeticEncoder,
+    pub(crate) user_data: ArithmeticEncoder,
+    pub(crate) point_source: ArithmeticEncoder,
+    pub(crate) gps_time: ArithmeticEncoder,
+}
+
+/// Which optional layers carry information (a field that never changes in
+/// a chunk is left out: the decoder repeats the first point's value).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Point14Changes {
+    pub(crate) classification: bool,
+    pub(crate) flags: bool,
+    pub(crate) intensity: bool,
+    pub(crate) scan_angle: bool,
+    pub(crate) user_data: bool,
+    pub(crate) point_source: bool,
+    pub(crate) gps_time: bool,
+}
+
+/// The POINT14 v3 coder of one chunk.
+#[derive(Debug)]
+pub(crate) struct Point14Encoder {
+    pub(crate) layers: Point14Layers,
+    pub(crate) changes: Point14Changes,
+    /// The channel of the last point.
+    current: usize,
+    /// The context handed to the items after POINT14 for the last point.
+    item_context: usize,
+    contexts: [Box<ChannelContext>; 4],
+    /// The last point of each channel.
+    last: [Point14; 4],
+}
+
+impl Point14Encoder {
+    pub(crate) fn new() -> Point14Encoder {
+        let layer = ArithmeticEncoder::new;
+        Point14Encoder {
+            layers: Point14Layers {
+                channel_returns_xy: layer(),
+                z: layer(),
+                classification: layer(),
+                flags: layer(),
+                intensity: layer(),
+                scan_angle: layer(),
+                user_data: layer(),
+                point_source: layer(),
+                gps_time: layer(),
+            },
+            changes: Point14Changes::default(),
+            current: 0,
+            item_context: 0,
+            contexts: std::array::from_fn(|_| Box::new(ChannelContext::new())),
+            last: [Point14::default(); 4],
+        }
+    }
+
+    /// Starts a chunk with its first point (stored raw by the caller).
+    /// `changes` says which of classification, flags, intensity and user
+    /// data change in the chunk; the others are found while coding.
+    pub(crate) fn start(&mut self, first: &Point14, changes: Point14Changes) {
+        let l = &mut self.layers;
+        for layer in [
+            &mut l.channel_returns_xy,
+            &mut l.z,
+            &mut l.classification,
+            &mut l.flags,
+            &mut l.intensity,
+            &mut l.scan_angle,
+            &mut l.user_data,
+            &mut l.point_source,
+            &mut l.gps_time,
+        ] {
+            layer.reset();
+        }
+        self.changes = Point14Changes {
+            scan_angle: false,
+            point_source: false,
+            gps_time: false,
+            ..changes
+        };
+        for context in self.contexts.iter_mut() {
+            context.unused = true;
+        }
+        self.current = first.scanner_channel();
+        self.item_context = self.current;
+        self.contexts[self.current].start_from(first);
+        self.last[self.current] = *first;
+    }
+
+    /// The context the items after POINT14 code the last point in: its
+    /// channel for the first point of a chunk and when the channel just
+    /// changed, else 0 (version 3 passes the channel on only when it
+    /// changes — LASzip's behaviour, which the decoders mirror).
+    #[inline]
+    pub(crate) fn item_context(&self) -> usize {
+        self.item_context
+    }
+
+    /// Codes the next point of the chunk.
+    #[inline]
+    pub(crate) fn encode(&mut self, point: &Point14) {
+        let previous = self.current;
+        let lpr = self.last[previous].return_context();
+        let channel = point.scanner_channel();
+        let channel_changed = channel != previous;
+        let last_index = if channel_changed && !self.contexts[channel].unused {
+            channel
+        } else {
+            previous
+        };
+        let last = &self.last[last_index];
+
+        let point_source_changed = last.point_source != point.point_source;
+        let gps_time_changed = last.gps_time != point.gps_time;
+        let scan_angle_changed = last.scan_angle != point.scan_angle;
+        let last_n = last.number_of_returns();
+        let last_r = last.return_number();
+        let n = point.number_of_returns();
+        let r = point.return_number();
+
+        let mut changed_values = (u32::from(channel_changed) << 6)
+            | (u32::from(point_source_changed) << 5)
+            | (u32::from(gps_time_changed) << 4)
+            | (u32::from(scan_angle_changed) << 3)
+            | (u32::from(n != last_n) << 2);
+        if r != last_r {
+            changed_values |= if r == (last_r + 1) % 16 {
+                1
+            } else if r == (last_r + 15) % 16 {
+                2
+            } else {
+                3
+            };
+        }
+        let xy = &mut self.layers.channel_returns_xy;
+        xy.encode_symbol(
+            &mut self.contexts[previous].changed_values[lpr],
+            changed_values,
+        );
+
+        if channel_changed {
+            let diff = channel as i32 - previous as i32;
+            let symbol = if diff > 0 { diff - 1 } else { diff + 3 };
+            xy.encode_symbol(&mut self.contexts[previous].scanner_channel, symbol as u32);
+            if self.contexts[channel].unused {
+                let seed = self.last[previous];
+                self.contexts[channel].start_from(&seed);
+                self.last[channel] = seed;
+            }
+            self.current = channel;
+            self.item_context = channel;
+        } else {
+            self.item_context = 0;
+        }
+        // From here on the last point is that of the current channel.
+        let ctx = &mut *self.contexts[self.current];
+        let last = &mut self.last[self.current];
+
+        if changed_values & (1 << 2) != 0 {
+            xy.encode_symbol(
+                &mut ctx.number_of_returns[usize::from(last_n)],
+                u32::from(n),
+            );
+        }
+        if changed_values & 3 == 3 {
+            if gps_time_changed {
+                xy.encode_symbol(&mut ctx.return_number[usize::from(last_r)], u32::from(r));
+            } else {
+                let diff = i32::from(r) - i32::from(last_r);
+                let symbol = if diff > 1 { diff - 2 } else { diff + 14 };
+                xy.encode_symbol(&mut ctx.return_number_gps_same, symbol as u32);
+            }
+        }
+
+        let m = usize::from(NUMBER_RETURN_MAP_6CTX[usize::from(n)][usize::from(r)]);
+        let l = usize::from(NUMBER_RETURN_LEVEL_8CT[usize::from(n)][usize::from(r)]);
+        let cpr = 2 * u32::from(r == 1) + u32::from(r >= n);
+        let single = u32::from(n == 1);
+        let median_index = (m << 1) | usize::from(gps_time_changed);
+
+        let dx = point.x.wrapping_sub(last.x);
+        ctx.dx
+            .compress(xy, ctx.x_median[median_index].get(), dx, single);
+        ctx.x_median[median_index].add(dx);
+
+        let k = ctx.dx.k();
+        let dy = point.y.wrapping_sub(last.y);
+        let context = single + if k < 20 { k & !1 } else { 20 };
+        ctx.dy
+            .compress(xy, ctx.y_median[median_index].get(), dy, context);
+        ctx.y_median[median_index].add(dy);
+
+        let k = (ctx.dx.k() + ctx.dy.k()) / 2;
+        let context = single + if k < 18 { k & !1 } else { 18 };
+        ctx.z
+            .compress(&mut self.layers.z, ctx.last_z[l], point.z, context);
+        ctx.last_z[l] = point.z;
+
+        if self.changes.classification {
+            let ccc = (usize::from(last.classification & 0x1F) << 1) + usize::from(cpr == 3);
+            self.layers.classification.encode_symbol(
+                &mut ctx.classification[ccc],
+                u32::from(point.classification),
+            );
+        }
+        if self.changes.flags {
+            self.layers.flags.encode_symbol(
+                &mut ctx.flags[usize::from(last.coded_flags())],
+                u32::from(point.coded_flags()),
+            );
+        }
+        if self.changes.intensity {
+            let index = ((cpr << 1) | u32::from(gps_time_changed)) as usize;
+            ctx.intensity.compress(
+                &mut self.layers.intensity,
+                i32::from(ctx.last_intensity[index]),
+                i32::from(point.intensity),
+                cpr,
+            );
+            ctx.last_intensity[index] = point.intensity;
+        }
+        if scan_angle_changed {
+            self.changes.scan_angle = true;
+            ctx.scan_angle.compress(
+                &mut self.layers.scan_angle,
+                i32::from(last.scan_angle),
+                i32::from(point.scan_angle),
+                u32::from(gps_time_changed),
+            );
+        }
+        if self.changes.user_data {
+            self.layers.user_data.encode_symbol(
+                &mut ctx.user_data[usize::from(last.user_data / 4)],
+                u32::from(point.user_data),
+            );
+        }
+        if point_source_changed {
+            self.changes.point_source = true;
+            ctx.point_source.compress(
+                &mut self.layers.point_source,
+                i32::from(last.point_source),
+                i32::from(point.point_source),
+                0,
+            );
+        }
+        *last = *point;
+        last.gps_time_changed = gps_time_changed;
+        if gps_time_changed {
+            self.changes.gps_time = true;
+            encode_gps_time(ctx, &mut self.layers.gps_time, point.gps_time);
+        }
+    }
+}
+
+/// Whether `v` fits 32 bits, as the sequences' difference.
+#[inline]
+fn as_i32(v: i64) -> Option<i32> {
+    i32::try_from(v).ok()
+}
+
+/// LASzip's rounding of the multiplier.
+#[inline]
+fn quantize(v: f32) -> i32 {
+    if v >= 0.0 {
+        (v + 0.5) as i32
+    } else {
+        (v - 0.5) as i32
+    }
+}
+
+/// Codes a changed GPS time (its IEEE bits as an integer) against the
+/// channel's sequences.
+fn encode_gps_time(ctx: &mut ChannelContext, layer: &mut ArithmeticEncoder, time: i64) {
+    // At most one switch to another sequence, then the time is coded.
+    loop {
+        let seq = &mut ctx.gps;
+        let last = seq.last;
+        let diff64 = time.wrapping_sub(seq.times[last]);
+        if seq.diffs[last] == 0 {
+            if let Some(diff) = as_i32(diff64) {
+                layer.encode_symbol(&mut ctx.gps_no_diff, 0);
+                ctx.gps_time.compress(layer, 0, diff, 0);
+                seq.diffs[last] = diff;
+                seq.extreme_counter[last] = 0;
+            } else if let Some(i) = other_sequence(seq, time) {
+                layer.encode_symbol(&mut ctx.gps_no_diff, (i + 1) as u32);
+                seq.last = (last + i) & 3;
+                continue;
+            } else {
+                layer.encode_symbol(&mut ctx.gps_no_diff, 1);
+                start_sequence(ctx, layer, time);
+            }
+        } else if let Some(diff) = as_i32(diff64) {
+            let last_diff = seq.diffs[last];
+            let multi = quantize(diff as f32 / last_diff as f32);
+            let (symbol, prediction, context, extreme) = if multi == 1 {
+                (1, last_diff, 1, None)
+            } else if multi > 0 {
+                if multi < GPS_MULTI {
+                    let context = if multi < 10 { 2 } else { 3 };
+                    (multi, multi.wrapping_mul(last_diff), context, None)
+                } else {
+                    (GPS_MULTI, GPS_MULTI.wrapping_mul(last_diff), 4, Some(()))
+                }
+            } else if multi < 0 {
+                if multi > GPS_MULTI_MINUS {
+                    (GPS_MULTI - multi, multi.wrapping_mul(last_diff), 5, None)
+                } else {
+                    (
+                        GPS_MULTI - GPS_MULTI_MINUS,
+                        GPS_MULTI_MINUS.wrapping_mul(last_diff),
+                        6,
+                        Some(()),
+                    )
+                }
+            } else {
+                (0, 0, 7, Some(()))
+            };
+            layer.encode_symbol(&mut ctx.gps_multi, symbol as u32);
+            ctx.gps_time.compress(layer, prediction, diff, context);
+            if multi == 1 {
+                seq.extreme_counter[last] = 0;
+            } else if extreme.is_some() {
+                seq.extreme_counter[last] += 1;
+                if seq.extreme_counter[last] > 3 {
+                    seq.diffs[last] = diff;
+                    seq.extreme_counter[last] = 0;
+                }
+            }
+        } else if let Some(i) = other_sequence(seq, time) {
+            layer.encode_symbol(&mut ctx.gps_multi, (GPS_MULTI_CODE_FULL + i as i32) as u32);
+            seq.last = (last + i) & 3;
+            continue;
+        } else {
+            layer.encode_symbol(&mut ctx.gps_multi, GPS_MULTI_CODE_FULL as u32);
+            start_sequence(ctx, layer, time);
+        }
+        let seq = &mut ctx.gps;
+        seq.times[seq.last] = time;
+        return;
+    }
+}
+
+/// The first of the other three sequences `time` is within 32 bits of, as
+/// an offset 1..=3 from the current one.
+fn other_sequence(seq: &GpsSequences, time: i64) -> Option<usize> {
+    (1..4).find(|i| as_i32(time.wrapping_sub(seq.times[(seq.last + i) & 3])).is_some())
+}
+
+/// Codes `time` in full (high half predicted from the current sequence,
+/// low half raw) as the start of the next sequence.
+fn start_sequence(ctx: &mut ChannelContext, layer: &mut ArithmeticEncoder, time: i64) {
+    let seq = &mut ctx.gps;
+    let high = (seq.times[seq.last] >> 32) as i32;
+    ctx.gps_time.compress(layer, high, (time >> 32) as i32, 8);
+    layer.write_int(time as u32);
+    seq.next = (seq.next + 1) & 3;
+    seq.last = seq.next;
+    seq.diffs[seq.last] = 0;
+    seq.extreme_counter[seq.last] = 0;
+}
