@@ -6,8 +6,10 @@
 //! layout (point format 6, 30 bytes, then the extra bytes) and streamed
 //! straight to the file, with the header statistics (bounds, the 15 counts by
 //! return) gathered while packing. LAZ chunks (LASzip layered compression,
-//! 50 000 points each) are compressed on the rayon pool while the next slab
-//! is packed, and written in order. At [`CloudWriter::finish`] the header is
+//! 50 000 points each) are compressed on the rayon pool by
+//! `laszip_encode::ChunkEncoder` (the `laz` crate's compressor for LASzip
+//! items it does not write) while the next slab is packed, and written in
+//! order; the `laz` crate writes the LASzip VLR and the chunk table. At [`CloudWriter::finish`] the header is
 //! rewritten in place with the final counts and bounds. Coordinates are
 //! validated against the scale and offset before any byte of a slab is
 //! written.
@@ -17,11 +19,12 @@ use std::fs::File;
 use std::io::{Seek, SeekFrom, Write};
 use std::ops::Range;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, mpsc};
+use std::sync::{Arc, Mutex, mpsc};
 
 use las::{Builder, GpsTimeType, Transform, Vector, Version, Vlr, point::Format, raw};
-use laz::LazVlr;
+use laszip_encode::ChunkEncoder;
 use laz::laszip::{ChunkTable, ChunkTableEntry};
+use laz::{LazItemType, LazVlr};
 
 use crate::error::{Error, Result};
 
@@ -510,9 +513,70 @@ impl RecordPacker {
 /// A compressed LAZ job: the bytes of whole chunks, or what went wrong.
 type CompressedChunk = std::result::Result<Vec<u8>, String>;
 
+/// How chunks are compressed.
+enum ChunkCoder {
+    /// Our own monomorphic encoder (`laszip-encode`), for the LASzip items
+    /// it writes: POINT14 v3 and BYTE14 v3. Idle encoders and output
+    /// buffers are kept for the next jobs.
+    Own(Arc<ChunkCoderPool>),
+    /// The `laz` crate's compressor, for any other item list.
+    Laz,
+}
+
+/// Encoders and chunk buffers shared by the compression jobs.
+struct ChunkCoderPool {
+    extra_bytes: usize,
+    encoders: Mutex<Vec<ChunkEncoder>>,
+    buffers: Mutex<Vec<Vec<u8>>>,
+}
+
+impl ChunkCoderPool {
+    /// Compresses one chunk of whole records with an idle (or new) encoder.
+    fn compress(&self, records: &[u8]) -> CompressedChunk {
+        let idle = self.encoders.lock().ok().and_then(|mut e| e.pop());
+        let mut encoder = idle.unwrap_or_else(|| ChunkEncoder::new(self.extra_bytes));
+        let buffer = self.buffers.lock().ok().and_then(|mut b| b.pop());
+        let mut out = buffer.unwrap_or_else(|| Vec::with_capacity(records.len() / 3));
+        out.clear();
+        let encoded = encoder.encode_chunk(records, &mut out);
+        if let Ok(mut idle) = self.encoders.lock() {
+            idle.push(encoder);
+        }
+        encoded.map(|_| out).map_err(|e| e.to_string())
+    }
+
+    /// Keeps a written chunk's buffer for a later job.
+    fn recycle(&self, buffer: Vec<u8>) {
+        if let Ok(mut buffers) = self.buffers.lock()
+            && buffers.len() < 8
+        {
+            buffers.push(buffer);
+        }
+    }
+}
+
+/// Whether `vlr` lists exactly the items [`ChunkEncoder`] writes for
+/// records with `extra_bytes` extra bytes, in fixed-size chunks.
+fn own_coder_fits(vlr: &LazVlr, extra_bytes: usize) -> bool {
+    let items = vlr.items();
+    let point = items
+        .first()
+        .is_some_and(|i| i.item_type() == LazItemType::Point14 && i.version() == 3);
+    let bytes = match items.get(1) {
+        None => extra_bytes == 0,
+        Some(i) => {
+            usize::from(i.size()) == extra_bytes
+                && i.item_type() == LazItemType::Byte14(i.size())
+                && i.version() == 3
+        }
+    };
+    point && bytes && items.len() <= 2 && !vlr.uses_variable_size_chunks()
+}
+
 /// LAZ state: the LASzip VLR and the chunks being compressed.
 struct LazSink {
     vlr: Arc<LazVlr>,
+    coder: ChunkCoder,
     /// Bytes of one full chunk of records.
     chunk_bytes: usize,
     /// Jobs in submission order, each with its point count.
@@ -632,7 +696,17 @@ impl CloudWriter {
             header.add_laz_vlr().map_err(las_err)?;
             let vlr = header.laz_vlr().map_err(las_err)?;
             let threads = rayon::current_num_threads().max(1);
+            let coder = if own_coder_fits(&vlr, extra_len) {
+                ChunkCoder::Own(Arc::new(ChunkCoderPool {
+                    extra_bytes: extra_len,
+                    encoders: Mutex::new(Vec::new()),
+                    buffers: Mutex::new(Vec::new()),
+                }))
+            } else {
+                ChunkCoder::Laz
+            };
             Some(LazSink {
+                coder,
                 chunk_bytes: vlr.chunk_size() as usize * usize::from(format.len()),
                 vlr: Arc::new(vlr),
                 in_flight: VecDeque::new(),
@@ -951,8 +1025,15 @@ impl CloudWriter {
         let (sender, receiver) = mpsc::sync_channel(1);
         let records = Arc::clone(records);
         let vlr = Arc::clone(&laz.vlr);
+        let pool = match &laz.coder {
+            ChunkCoder::Own(pool) => Some(Arc::clone(pool)),
+            ChunkCoder::Laz => None,
+        };
         rayon::spawn_fifo(move || {
             let compressed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                if let Some(pool) = pool {
+                    return pool.compress(&records[range]);
+                }
                 let mut out = Vec::with_capacity(range.len() / 3);
                 laz::laszip::parallel::par_compress(&mut out, &records[range], &vlr)
                     .map(|_| out)
@@ -1003,6 +1084,13 @@ impl CloudWriter {
             self.file()
                 .write_all(&bytes)
                 .map_err(|e| self.io_error(e))?;
+            if let Some(LazSink {
+                coder: ChunkCoder::Own(pool),
+                ..
+            }) = self.laz.as_ref()
+            {
+                pool.recycle(bytes);
+            }
         }
     }
 
@@ -1209,6 +1297,41 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("las-output-{tag}-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         dir
+    }
+
+    #[test]
+    fn own_coder_takes_exactly_the_items_it_writes() {
+        use laz::{LazItemRecordBuilder, LazVlrBuilder};
+        for extra in [0u16, 8, 10] {
+            let v3 = LazVlr::from_laz_items(
+                LazItemRecordBuilder::version_3_of::<laz::las::Point6>(extra),
+            );
+            assert!(own_coder_fits(&v3, usize::from(extra)), "{extra}");
+            assert!(!own_coder_fits(&v3, usize::from(extra) + 1), "{extra}");
+            let v4 = LazVlr::from_laz_items(
+                LazItemRecordBuilder::version_4_of::<laz::las::Point6>(extra),
+            );
+            assert!(!own_coder_fits(&v4, usize::from(extra)), "v4 {extra}");
+            let variable = LazVlrBuilder::new(
+                LazItemRecordBuilder::version_3_of::<laz::las::Point6>(extra),
+            )
+            .with_variable_chunk_size()
+            .build();
+            assert!(!own_coder_fits(&variable, usize::from(extra)));
+        }
+        let rgb = LazVlr::from_laz_items(LazItemRecordBuilder::version_3_of::<laz::las::Point7>(0));
+        assert!(!own_coder_fits(&rgb, 0));
+        // The VLR the writer makes is ours.
+        let dir = temp_dir("coder");
+        let path = dir.join("c.laz");
+        let options = CloudOptions::default();
+        let extra = options.extra.iter().map(|d| d.kind.size()).sum();
+        let writer = CloudWriter::create(&path, options).unwrap();
+        let laz = writer.laz.as_ref().unwrap();
+        assert!(own_coder_fits(&laz.vlr, extra));
+        assert!(matches!(laz.coder, ChunkCoder::Own(_)));
+        drop(writer);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -631,3 +631,35 @@ fn laspy_reads_our_files() {
         println!("{name}: {}", stdout.trim());
     }
 }
+
+/// The `laz` crate's decompressor, run over the LAZ file's point data,
+/// gives back exactly the point records of the LAS file written from the
+/// same points: every byte of every record, across partial and full chunks.
+#[test]
+fn laz_records_decompress_to_the_las_files_bytes() {
+    use std::io::{Read, Seek, SeekFrom};
+    let dir = Scratch::new("bytes");
+    let points = truth(LAZ_CHUNK_POINTS * 2 + 777, 23);
+    let record_len = 30 + 10;
+    let mut raw = Vec::new();
+    for name in ["bytes.las", "bytes.laz"] {
+        let path = dir.path(name);
+        write(&path, options(), &points, &[65_536, 3, 12_345]);
+        let mut file = File::open(&path).unwrap();
+        let mut head = [0u8; 375];
+        file.read_exact(&mut head).unwrap();
+        let offset = u32::from_le_bytes(head[96..100].try_into().unwrap());
+        file.seek(SeekFrom::Start(u64::from(offset))).unwrap();
+        let mut records = vec![0u8; points.len() * record_len];
+        if name.ends_with(".las") {
+            file.read_exact(&mut records).unwrap();
+        } else {
+            let header = Reader::from_path(&path).unwrap().header().clone();
+            let vlr = header.laz_vlr().unwrap();
+            let mut decompressor = laz::LasZipDecompressor::new(file, vlr).unwrap();
+            decompressor.decompress_many(&mut records).unwrap();
+        }
+        raw.push(records);
+    }
+    assert!(raw[0] == raw[1], "LAZ records differ from the LAS file's");
+}
