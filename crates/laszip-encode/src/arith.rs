@@ -62,6 +62,7 @@ impl SymbolModel {
     }
 
     #[cold]
+    #[inline(never)]
     fn initialise(&mut self) {
         let symbols = self.last_symbol + 1;
         self.counts.fill(1);
@@ -73,6 +74,8 @@ impl SymbolModel {
         self.ready = true;
     }
 
+    #[cold]
+    #[inline(never)]
     fn update(&mut self) {
         self.total_count += self.update_cycle;
         if self.total_count > DM_MAX_COUNT {
@@ -117,6 +120,8 @@ impl Default for BitModel {
 }
 
 impl BitModel {
+    #[cold]
+    #[inline(never)]
     fn update(&mut self) {
         self.bit_count += self.update_cycle;
         if self.bit_count > BM_MAX_COUNT {
@@ -164,27 +169,31 @@ impl ArithmeticEncoder {
     }
 
     /// Encodes `symbol` (< the model's symbol count) and adapts the model.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn encode_symbol(&mut self, model: &mut SymbolModel, symbol: u32) {
         if !model.ready {
             model.initialise();
         }
         let s = symbol as usize;
-        let init_base = self.base;
-        if symbol == model.last_symbol {
-            let x = model.distribution[s] * (self.length >> DM_LENGTH_SHIFT);
-            self.base = self.base.wrapping_add(x);
-            self.length -= x;
+        let base = self.base;
+        let mut length = self.length;
+        let x = if symbol == model.last_symbol {
+            let x = model.distribution[s] * (length >> DM_LENGTH_SHIFT);
+            length -= x;
+            x
         } else {
-            self.length >>= DM_LENGTH_SHIFT;
-            let x = model.distribution[s] * self.length;
-            self.base = self.base.wrapping_add(x);
-            self.length = model.distribution[s + 1] * self.length - x;
-        }
-        if init_base > self.base {
+            length >>= DM_LENGTH_SHIFT;
+            let x = model.distribution[s] * length;
+            length = model.distribution[s + 1] * length - x;
+            x
+        };
+        let new_base = base.wrapping_add(x);
+        self.base = new_base;
+        self.length = length;
+        if new_base < base {
             self.propagate_carry();
         }
-        if self.length < AC_MIN_LENGTH {
+        if length < AC_MIN_LENGTH {
             self.renormalise();
         }
         model.counts[s] += 1;
@@ -195,7 +204,7 @@ impl ArithmeticEncoder {
     }
 
     /// Encodes one bit (0 or 1) and adapts the model.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn encode_bit(&mut self, model: &mut BitModel, bit: u32) {
         let x = model.bit_0_prob * (self.length >> BM_LENGTH_SHIFT);
         if bit == 0 {
@@ -279,6 +288,7 @@ impl ArithmeticEncoder {
 
     /// Adds the carry out of `base` into the bytes already written.
     #[cold]
+    #[inline(never)]
     fn propagate_carry(&mut self) {
         for byte in self.bytes.iter_mut().rev() {
             if *byte == 0xFF {

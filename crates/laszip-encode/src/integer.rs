@@ -66,7 +66,7 @@ impl IntegerCompressor {
     }
 
     /// Codes `real` as its difference to `prediction`, in `context`.
-    #[inline]
+    #[inline(always)]
     pub(crate) fn compress(
         &mut self,
         encoder: &mut ArithmeticEncoder,
