@@ -47,7 +47,9 @@ pub fn vlp16_sweep(points: usize, slab: usize) -> Vec<CloudPoints> {
         current
             .extra
             .extend_from_slice(&(azimuth as f32).to_le_bytes());
-        current.extra.extend_from_slice(&(range as f32).to_le_bytes());
+        current
+            .extra
+            .extend_from_slice(&(range as f32).to_le_bytes());
         if current.len() == slab {
             slabs.push(std::mem::take(&mut current));
         }

@@ -21,78 +21,74 @@ const BM_LENGTH_SHIFT: u32 = 13;
 /// Halve a bit model's counts above this total.
 const BM_MAX_COUNT: u32 = 1 << BM_LENGTH_SHIFT;
 
-/// An adaptive model of an alphabet of 2..=2048 symbols.
+/// An adaptive model of an alphabet of 2..=`N` symbols, `N` a power of
+/// two: the tables are fixed arrays of `N` entries, so that a symbol
+/// masked to `N - 1` indexes them without a bounds check.
 ///
-/// Models are created stale and brought to their initial state (every
-/// symbol counted once) on first use, so that a chunk pays only for the
-/// models it touches.
+/// Created in its initial state (every symbol counted once); the coders
+/// [`SymbolModel::reset`] their models at the start of every chunk.
 #[derive(Debug, Clone)]
-pub(crate) struct SymbolModel {
+pub(crate) struct SymbolModel<const N: usize> {
     /// Cumulative distribution, scaled to `1 << DM_LENGTH_SHIFT`.
-    distribution: Box<[u32]>,
+    distribution: [u32; N],
     /// Occurrences since the last halving.
-    counts: Box<[u32]>,
+    counts: [u32; N],
+    /// Symbols in the alphabet (≤ `N`).
+    symbols: u32,
     last_symbol: u32,
     total_count: u32,
     update_cycle: u32,
     until_update: u32,
-    /// False until the first use after a reset.
-    ready: bool,
 }
 
-impl SymbolModel {
-    /// A stale model of `symbols` symbols.
-    pub(crate) fn new(symbols: u32) -> SymbolModel {
-        debug_assert!((2..=2048).contains(&symbols));
-        SymbolModel {
-            distribution: vec![0; symbols as usize].into_boxed_slice(),
-            counts: vec![0; symbols as usize].into_boxed_slice(),
+impl<const N: usize> SymbolModel<N> {
+    /// A model of `symbols` symbols in its initial state.
+    pub(crate) fn new(symbols: u32) -> SymbolModel<N> {
+        const { assert!(N.is_power_of_two() && N <= 2048) };
+        debug_assert!(symbols >= 2 && symbols as usize <= N);
+        let mut model = SymbolModel {
+            distribution: [0; N],
+            counts: [0; N],
+            symbols,
             last_symbol: symbols - 1,
             total_count: 0,
             update_cycle: 0,
             until_update: 0,
-            ready: false,
-        }
+        };
+        model.reset();
+        model
     }
 
-    /// Marks the model stale: its next use starts from the initial state.
-    #[inline]
-    pub(crate) fn invalidate(&mut self) {
-        self.ready = false;
-    }
-
-    #[cold]
-    #[inline(never)]
-    fn initialise(&mut self) {
-        let symbols = self.last_symbol + 1;
-        self.counts.fill(1);
+    /// Back to the initial state: every symbol counted once.
+    pub(crate) fn reset(&mut self) {
+        let symbols = self.symbols;
+        self.counts[..symbols as usize].fill(1);
         self.total_count = 0;
         self.update_cycle = symbols;
         self.update();
         self.update_cycle = (symbols + 6) >> 1;
         self.until_update = self.update_cycle;
-        self.ready = true;
     }
 
     #[cold]
     #[inline(never)]
     fn update(&mut self) {
+        let n = self.symbols as usize;
         self.total_count += self.update_cycle;
         if self.total_count > DM_MAX_COUNT {
             self.total_count = 0;
-            for count in self.counts.iter_mut() {
+            for count in self.counts[..n].iter_mut() {
                 *count = (*count + 1) >> 1;
                 self.total_count += *count;
             }
         }
         let scale = 0x8000_0000u32 / self.total_count;
         let mut sum = 0u32;
-        for (d, count) in self.distribution.iter_mut().zip(self.counts.iter()) {
+        for (d, count) in self.distribution[..n].iter_mut().zip(&self.counts[..n]) {
             *d = scale.wrapping_mul(sum) >> (31 - DM_LENGTH_SHIFT);
             sum += *count;
         }
-        let symbols = self.last_symbol + 1;
-        self.update_cycle = ((5 * self.update_cycle) >> 2).min((symbols + 6) << 3);
+        self.update_cycle = ((5 * self.update_cycle) >> 2).min((self.symbols + 6) << 3);
         self.until_update = self.update_cycle;
     }
 }
@@ -170,11 +166,13 @@ impl ArithmeticEncoder {
 
     /// Encodes `symbol` (< the model's symbol count) and adapts the model.
     #[inline(always)]
-    pub(crate) fn encode_symbol(&mut self, model: &mut SymbolModel, symbol: u32) {
-        if !model.ready {
-            model.initialise();
-        }
-        let s = symbol as usize;
+    pub(crate) fn encode_symbol<const N: usize>(
+        &mut self,
+        model: &mut SymbolModel<N>,
+        symbol: u32,
+    ) {
+        debug_assert!(symbol < model.symbols);
+        let s = symbol as usize & (N - 1);
         let base = self.base;
         let mut length = self.length;
         let x = if symbol == model.last_symbol {
@@ -184,7 +182,8 @@ impl ArithmeticEncoder {
         } else {
             length >>= DM_LENGTH_SHIFT;
             let x = model.distribution[s] * length;
-            length = model.distribution[s + 1] * length - x;
+            // s < last_symbol < N: s + 1 is in the alphabet.
+            length = model.distribution[(s + 1) & (N - 1)] * length - x;
             x
         };
         let new_base = base.wrapping_add(x);

@@ -4,18 +4,27 @@
 
 use crate::arith::{ArithmeticEncoder, SymbolModel};
 
+/// Everything one extra byte is coded with.
+#[derive(Debug)]
+pub(crate) struct ByteLane {
+    /// The byte's layer.
+    pub(crate) layer: ArithmeticEncoder,
+    /// Whether the byte changes in the chunk (else its layer is left out).
+    pub(crate) changed: bool,
+    /// Models by channel.
+    models: [SymbolModel<256>; 4],
+    /// The last value by channel.
+    last: [u8; 4],
+}
+
 /// The BYTE14 v3 coder of one chunk.
 #[derive(Debug)]
 pub(crate) struct Byte14Encoder {
-    /// One layer per extra byte.
-    pub(crate) layers: Vec<ArithmeticEncoder>,
-    /// Whether byte `i` changes in the chunk (else its layer is left out).
-    pub(crate) changed: Vec<bool>,
-    /// Models by channel, then byte.
-    models: [Vec<SymbolModel>; 4],
+    /// One lane per extra byte, in record order.
+    pub(crate) lanes: Vec<ByteLane>,
+    /// Indices of the lanes that change in the chunk.
+    active: Vec<usize>,
     unused: [bool; 4],
-    /// The last bytes by channel.
-    last: [Vec<u8>; 4],
     last_channel: usize,
 }
 
@@ -23,44 +32,54 @@ impl Byte14Encoder {
     /// A coder of `count` extra bytes.
     pub(crate) fn new(count: usize) -> Byte14Encoder {
         Byte14Encoder {
-            layers: (0..count).map(|_| ArithmeticEncoder::new()).collect(),
-            changed: vec![false; count],
-            models: std::array::from_fn(|_| (0..count).map(|_| SymbolModel::new(256)).collect()),
+            lanes: (0..count)
+                .map(|_| ByteLane {
+                    layer: ArithmeticEncoder::new(),
+                    changed: false,
+                    models: std::array::from_fn(|_| SymbolModel::new(256)),
+                    last: [0; 4],
+                })
+                .collect(),
+            active: Vec::with_capacity(count),
             unused: [true; 4],
-            last: std::array::from_fn(|_| vec![0; count]),
             last_channel: 0,
         }
     }
 
     /// Starts a chunk with the first point's bytes, coded in `channel`;
-    /// `changed[i]` says whether byte `i` ever differs from `first[i]`.
-    pub(crate) fn start(&mut self, first: &[u8], channel: usize, changed: &[bool]) {
-        self.layers.iter_mut().for_each(ArithmeticEncoder::reset);
-        self.changed.copy_from_slice(changed);
+    /// `changed(i)` says whether byte `i` ever differs from `first[i]`.
+    pub(crate) fn start(&mut self, first: &[u8], channel: usize, changed: impl Fn(usize) -> bool) {
+        let channel = channel & 3;
+        self.active.clear();
+        for (i, (lane, &byte)) in self.lanes.iter_mut().zip(first).enumerate() {
+            lane.layer.reset();
+            lane.changed = changed(i);
+            if lane.changed {
+                lane.models[channel].reset();
+                self.active.push(i);
+            }
+            lane.last[channel] = byte;
+        }
         self.unused = [true; 4];
-        self.start_channel(channel);
-        self.last[channel].copy_from_slice(first);
-        self.last_channel = channel;
-    }
-
-    fn start_channel(&mut self, channel: usize) {
-        self.models[channel]
-            .iter_mut()
-            .for_each(SymbolModel::invalidate);
         self.unused[channel] = false;
+        self.last_channel = channel;
     }
 
     /// Codes the next point's bytes in `channel`, the context POINT14
     /// hands on.
     #[inline]
     pub(crate) fn encode(&mut self, bytes: &[u8], channel: usize) {
+        let channel = channel & 3;
         let mut last_index = self.last_channel;
         if channel != self.last_channel {
             if self.unused[channel] {
-                self.start_channel(channel);
-                let mut seeded = std::mem::take(&mut self.last[channel]);
-                seeded.copy_from_slice(&self.last[last_index]);
-                self.last[channel] = seeded;
+                for lane in &mut self.lanes {
+                    if lane.changed {
+                        lane.models[channel].reset();
+                    }
+                    lane.last[channel] = lane.last[last_index];
+                }
+                self.unused[channel] = false;
                 // Version 3 keeps coding against the previous channel's
                 // bytes when it returns to a channel already seen (LASzip's
                 // own behaviour, which the decoder mirrors).
@@ -68,14 +87,14 @@ impl Byte14Encoder {
             }
             self.last_channel = channel;
         }
-        let last = &mut self.last[last_index];
-        let models = &mut self.models[channel];
-        for (i, (&byte, last)) in bytes.iter().zip(last.iter_mut()).enumerate() {
-            if self.changed[i] {
-                let diff = byte.wrapping_sub(*last);
-                self.layers[i].encode_symbol(&mut models[i], u32::from(diff));
-                *last = byte;
-            }
+        for &i in &self.active {
+            let lane = &mut self.lanes[i];
+            let byte = bytes[i];
+            let last = &mut lane.last[last_index];
+            let diff = byte.wrapping_sub(*last);
+            *last = byte;
+            lane.layer
+                .encode_symbol(&mut lane.models[channel], u32::from(diff));
         }
     }
 }

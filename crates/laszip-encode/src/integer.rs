@@ -10,25 +10,31 @@ use crate::arith::{ArithmeticEncoder, BitModel, SymbolModel};
 const BITS_HIGH: u32 = 8;
 
 /// The integer compressor of one quantity (every LAS 1.4 field uses the
-/// default range, i.e. correctors of `bits` bits).
+/// default range, i.e. correctors of `bits` bits); `K` is the capacity of
+/// the models of `k` (≥ bits + 1, a power of two).
 #[derive(Debug, Clone)]
-pub(crate) struct IntegerCompressor {
+pub(crate) struct IntegerCompressor<const K: usize> {
     /// Bit length of the last corrector (read by the next field's context).
     k: u32,
     corr_range: u32,
     corr_min: i32,
     corr_max: i32,
     /// Model of `k`, one per context.
-    k_models: Vec<SymbolModel>,
+    k_models: Vec<SymbolModel<K>>,
     /// Model of the corrector when `k` = 0 (the corrector is 0 or 1).
     corrector_0: BitModel,
     /// Model of the corrector for `k` = 1..=corr_bits.
-    correctors: Vec<SymbolModel>,
+    correctors: Vec<SymbolModel<256>>,
 }
 
-impl IntegerCompressor {
+/// The compressor of 32-bit quantities (coordinates, GPS time).
+pub(crate) type IntegerCompressor32 = IntegerCompressor<64>;
+/// The compressor of 16-bit quantities (intensity, scan angle, source ID).
+pub(crate) type IntegerCompressor16 = IntegerCompressor<32>;
+
+impl<const K: usize> IntegerCompressor<K> {
     /// A compressor of `bits`-bit correctors (1..=32) in `contexts` contexts.
-    pub(crate) fn new(bits: u32, contexts: u32) -> IntegerCompressor {
+    pub(crate) fn new(bits: u32, contexts: u32) -> IntegerCompressor<K> {
         let (corr_bits, corr_range, corr_min, corr_max) = if (1..32).contains(&bits) {
             let range = 1u32 << bits;
             let min = -((range / 2) as i32);
@@ -55,8 +61,8 @@ impl IntegerCompressor {
     pub(crate) fn reset(&mut self) {
         self.k = 0;
         self.corrector_0 = BitModel::default();
-        self.k_models.iter_mut().for_each(SymbolModel::invalidate);
-        self.correctors.iter_mut().for_each(SymbolModel::invalidate);
+        self.k_models.iter_mut().for_each(SymbolModel::reset);
+        self.correctors.iter_mut().for_each(SymbolModel::reset);
     }
 
     /// Bit length of the last corrector.

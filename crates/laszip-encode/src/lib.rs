@@ -77,8 +77,9 @@ pub struct ChunkEncoder {
     extra_bytes: usize,
     point: Point14Encoder,
     bytes: Byte14Encoder,
-    /// Per extra byte: does it change in the chunk being coded.
-    bytes_changed: Vec<bool>,
+    /// Per record byte: the OR of its XOR with the first record's byte
+    /// over the chunk (non-zero where the byte changes).
+    differences: Vec<u8>,
 }
 
 impl ChunkEncoder {
@@ -88,7 +89,7 @@ impl ChunkEncoder {
             extra_bytes,
             point: Point14Encoder::new(),
             bytes: Byte14Encoder::new(extra_bytes),
-            bytes_changed: vec![false; extra_bytes],
+            differences: vec![0; POINT14_RECORD_LEN + extra_bytes],
         }
     }
 
@@ -126,11 +127,11 @@ impl ChunkEncoder {
 
         let changes = self.find_changes(first, rest);
         self.point.start(&first_point, changes);
-        self.bytes.start(
-            first_extra,
-            first_point.scanner_channel(),
-            &self.bytes_changed,
-        );
+        let extra_differences = &self.differences[POINT14_RECORD_LEN..];
+        self.bytes
+            .start(first_extra, first_point.scanner_channel(), |i| {
+                extra_differences.get(i).is_some_and(|&d| d != 0)
+            });
         let extra = self.extra_bytes > 0;
         for record in rest.chunks_exact(record_len) {
             let (point, extra_bytes) = split_record(record)?;
@@ -166,10 +167,10 @@ impl ChunkEncoder {
         for size in sizes {
             out.extend_from_slice(&size.to_le_bytes());
         }
-        for (layer, &changed) in self.bytes.layers.iter_mut().zip(&self.bytes.changed) {
-            let size = if changed {
-                layer.done();
-                layer_size(layer.bytes().len())?
+        for lane in &mut self.bytes.lanes {
+            let size = if lane.changed {
+                lane.layer.done();
+                layer_size(lane.layer.bytes().len())?
             } else {
                 0
             };
@@ -194,9 +195,9 @@ impl ChunkEncoder {
                 out.extend_from_slice(layer.bytes());
             }
         }
-        for (layer, &changed) in self.bytes.layers.iter().zip(&self.bytes.changed) {
-            if changed {
-                out.extend_from_slice(layer.bytes());
+        for lane in &self.bytes.lanes {
+            if lane.changed {
+                out.extend_from_slice(lane.layer.bytes());
             }
         }
         Ok(ChunkSizes {
@@ -208,26 +209,25 @@ impl ChunkEncoder {
     /// Which optional fields and extra bytes differ from the first record
     /// somewhere in the chunk (exactly those LASzip would find changed
     /// while coding: a field equal to the first record's value in every
-    /// record never differs from any channel's last value).
+    /// record never differs from any channel's last value). Leaves the
+    /// per-byte differences in `self.differences`.
     fn find_changes(&mut self, first: &[u8], rest: &[u8]) -> Point14Changes {
-        let record_len = first.len();
-        let mut changes = Point14Changes::default();
-        let flags = |b: u8| b & 0xCF;
-        self.bytes_changed.fill(false);
-        for record in rest.chunks_exact(record_len) {
-            changes.intensity |= record[12..14] != first[12..14];
-            changes.flags |= flags(record[15]) != flags(first[15]);
-            changes.classification |= record[16] != first[16];
-            changes.user_data |= record[17] != first[17];
-            for (changed, (a, b)) in self
-                .bytes_changed
-                .iter_mut()
-                .zip(record[POINT14_LEN..].iter().zip(&first[POINT14_LEN..]))
-            {
-                *changed |= a != b;
+        let differences = &mut self.differences;
+        differences.fill(0);
+        for record in rest.chunks_exact(first.len()) {
+            for ((d, a), b) in differences.iter_mut().zip(record).zip(first) {
+                *d |= a ^ b;
             }
         }
-        changes
+        let at = |i: usize| differences.get(i).copied().unwrap_or(0);
+        Point14Changes {
+            intensity: at(12) | at(13) != 0,
+            // The scanner channel (bits 4 and 5) is not part of the flags layer.
+            flags: at(15) & 0xCF != 0,
+            classification: at(16) != 0,
+            user_data: at(17) != 0,
+            ..Point14Changes::default()
+        }
     }
 }
 

@@ -2,7 +2,7 @@
 //! coded in nine layers, with one set of models per scanner channel.
 
 use crate::arith::{ArithmeticEncoder, SymbolModel};
-use crate::integer::IntegerCompressor;
+use crate::integer::{IntegerCompressor16, IntegerCompressor32};
 
 /// Bytes of a point format 6 record.
 pub(crate) const POINT14_LEN: usize = 30;
@@ -219,23 +219,23 @@ struct GpsSequences {
 #[derive(Debug, Clone)]
 struct ChannelContext {
     unused: bool,
-    changed_values: Vec<SymbolModel>,
-    scanner_channel: SymbolModel,
-    number_of_returns: Vec<SymbolModel>,
-    return_number: Vec<SymbolModel>,
-    return_number_gps_same: SymbolModel,
-    classification: Vec<SymbolModel>,
-    flags: Vec<SymbolModel>,
-    user_data: Vec<SymbolModel>,
-    gps_multi: SymbolModel,
-    gps_no_diff: SymbolModel,
-    dx: IntegerCompressor,
-    dy: IntegerCompressor,
-    z: IntegerCompressor,
-    intensity: IntegerCompressor,
-    scan_angle: IntegerCompressor,
-    point_source: IntegerCompressor,
-    gps_time: IntegerCompressor,
+    changed_values: Vec<SymbolModel<128>>,
+    scanner_channel: SymbolModel<4>,
+    number_of_returns: Vec<SymbolModel<16>>,
+    return_number: Vec<SymbolModel<16>>,
+    return_number_gps_same: SymbolModel<16>,
+    classification: Vec<SymbolModel<256>>,
+    flags: Vec<SymbolModel<64>>,
+    user_data: Vec<SymbolModel<256>>,
+    gps_multi: SymbolModel<1024>,
+    gps_no_diff: SymbolModel<8>,
+    dx: IntegerCompressor32,
+    dy: IntegerCompressor32,
+    z: IntegerCompressor32,
+    intensity: IntegerCompressor16,
+    scan_angle: IntegerCompressor16,
+    point_source: IntegerCompressor16,
+    gps_time: IntegerCompressor32,
     gps: GpsSequences,
     last_intensity: [u16; 8],
     x_median: [Median5; 12],
@@ -243,7 +243,7 @@ struct ChannelContext {
     last_z: [i32; 8],
 }
 
-fn models(n: usize, symbols: u32) -> Vec<SymbolModel> {
+fn models<const N: usize>(n: usize, symbols: u32) -> Vec<SymbolModel<N>> {
     (0..n).map(|_| SymbolModel::new(symbols)).collect()
 }
 
@@ -261,13 +261,13 @@ impl ChannelContext {
             user_data: models(64, 256),
             gps_multi: SymbolModel::new(GPS_MULTI_TOTAL),
             gps_no_diff: SymbolModel::new(5),
-            dx: IntegerCompressor::new(32, 2),
-            dy: IntegerCompressor::new(32, 22),
-            z: IntegerCompressor::new(32, 20),
-            intensity: IntegerCompressor::new(16, 4),
-            scan_angle: IntegerCompressor::new(16, 2),
-            point_source: IntegerCompressor::new(16, 1),
-            gps_time: IntegerCompressor::new(32, 9),
+            dx: IntegerCompressor32::new(32, 2),
+            dy: IntegerCompressor32::new(32, 22),
+            z: IntegerCompressor32::new(32, 20),
+            intensity: IntegerCompressor16::new(16, 4),
+            scan_angle: IntegerCompressor16::new(16, 2),
+            point_source: IntegerCompressor16::new(16, 1),
+            gps_time: IntegerCompressor32::new(32, 9),
             gps: GpsSequences::default(),
             last_intensity: [0; 8],
             x_median: [Median5::default(); 12],
@@ -276,30 +276,38 @@ impl ChannelContext {
         }
     }
 
-    /// Fresh models, the running state seeded from `last`.
-    fn start_from(&mut self, last: &Point14) {
-        let invalidate = |m: &mut Vec<SymbolModel>| m.iter_mut().for_each(SymbolModel::invalidate);
-        invalidate(&mut self.changed_values);
-        self.scanner_channel.invalidate();
-        invalidate(&mut self.number_of_returns);
-        invalidate(&mut self.return_number);
-        self.return_number_gps_same.invalidate();
-        invalidate(&mut self.classification);
-        invalidate(&mut self.flags);
-        invalidate(&mut self.user_data);
-        self.gps_multi.invalidate();
-        self.gps_no_diff.invalidate();
-        for ic in [
-            &mut self.dx,
-            &mut self.dy,
-            &mut self.z,
-            &mut self.intensity,
-            &mut self.scan_angle,
-            &mut self.point_source,
-            &mut self.gps_time,
-        ] {
-            ic.reset();
+    /// Fresh models (those of the layers `changes` leaves out stay as
+    /// they are: nothing is coded with them), the running state seeded
+    /// from `last`.
+    fn start_from(&mut self, last: &Point14, changes: Point14Changes) {
+        fn reset<const N: usize>(models: &mut [SymbolModel<N>]) {
+            models.iter_mut().for_each(SymbolModel::reset);
         }
+        reset(&mut self.changed_values);
+        self.scanner_channel.reset();
+        reset(&mut self.number_of_returns);
+        reset(&mut self.return_number);
+        self.return_number_gps_same.reset();
+        if changes.classification {
+            reset(&mut self.classification);
+        }
+        if changes.flags {
+            reset(&mut self.flags);
+        }
+        if changes.user_data {
+            reset(&mut self.user_data);
+        }
+        self.gps_multi.reset();
+        self.gps_no_diff.reset();
+        self.dx.reset();
+        self.dy.reset();
+        self.z.reset();
+        if changes.intensity {
+            self.intensity.reset();
+        }
+        self.scan_angle.reset();
+        self.point_source.reset();
+        self.gps_time.reset();
         self.gps = GpsSequences::default();
         self.gps.times[0] = last.gps_time;
         self.last_intensity = [last.intensity; 8];
@@ -403,7 +411,7 @@ impl Point14Encoder {
         }
         self.current = first.scanner_channel();
         self.item_context = self.current;
-        self.contexts[self.current].start_from(first);
+        self.contexts[self.current].start_from(first, self.changes);
         self.last[self.current] = *first;
     }
 
@@ -464,7 +472,7 @@ impl Point14Encoder {
             xy.encode_symbol(&mut self.contexts[previous].scanner_channel, symbol as u32);
             if self.contexts[channel].unused {
                 let seed = self.last[previous];
-                self.contexts[channel].start_from(&seed);
+                self.contexts[channel].start_from(&seed, self.changes);
                 self.last[channel] = seed;
             }
             self.current = channel;
