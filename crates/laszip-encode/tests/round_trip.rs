@@ -384,3 +384,85 @@ fn malformed_input_is_an_error() {
     );
     assert!(out.is_empty());
 }
+
+/// Property test with a fixed seed: 400 chunks of random length (1–400
+/// points), random extra bytes (0–10) and random per-field change rates,
+/// from "never" to "every point", with up to four scanner channels, each
+/// decoded by laz and compared with laz's own chunk.
+#[test]
+fn randomized_chunks_with_a_fixed_seed() {
+    let mut rng = Rng(0x5EED_0006);
+    let mut encoders: Vec<ChunkEncoder> = (0..=10).map(ChunkEncoder::new).collect();
+    for case in 0..400 {
+        let extra = rng.below(11) as usize;
+        let points = 1 + rng.below(400) as usize;
+        // One in `rate[f]` points changes field f (0 = never).
+        let rates: Vec<u64> = (0..12)
+            .map(|_| [0, 1, 2, 7, 50][rng.below(5) as usize])
+            .collect();
+        let changes = |rng: &mut Rng, f: usize| rates[f] != 0 && rng.chance(rates[f]);
+        let mut f = Fields {
+            return_number: 1,
+            returns: 1,
+            gps_time: 1.0e9,
+            ..Fields::default()
+        };
+        let mut bytes: Vec<u8> = (0..extra).map(|_| rng.next() as u8).collect();
+        let mut records = Vec::new();
+        for _ in 0..points {
+            if changes(&mut rng, 0) {
+                f.x = f.x.wrapping_add((rng.next() as i32) >> rng.below(32));
+                f.y = f.y.wrapping_add((rng.next() as i32) >> rng.below(32));
+            }
+            if changes(&mut rng, 1) {
+                f.z = f.z.wrapping_add((rng.next() as i32) >> rng.below(32));
+            }
+            if changes(&mut rng, 2) {
+                f.intensity = rng.next() as u16;
+            }
+            if changes(&mut rng, 3) {
+                f.return_number = rng.below(16) as u8;
+                f.returns = rng.below(16) as u8;
+            }
+            if changes(&mut rng, 4) {
+                f.class_flags = rng.below(16) as u8;
+                f.scan_direction = rng.chance(2);
+                f.edge = rng.chance(2);
+            }
+            if changes(&mut rng, 5) {
+                f.channel = rng.below(4) as u8;
+            }
+            if changes(&mut rng, 6) {
+                f.classification = rng.next() as u8;
+            }
+            if changes(&mut rng, 7) {
+                f.user_data = rng.next() as u8;
+            }
+            if changes(&mut rng, 8) {
+                f.scan_angle = rng.next() as i16;
+            }
+            if changes(&mut rng, 9) {
+                f.point_source = rng.next() as u16;
+            }
+            if changes(&mut rng, 10) {
+                f.gps_time = match rng.below(4) {
+                    0 => f.gps_time + 1e-6,
+                    1 => f.gps_time + rng.below(1000) as f64 * 1e-7,
+                    2 => f.gps_time - rng.below(1000) as f64 * 1e-7,
+                    _ => 1.0e9 + rng.below(5) as f64 * 1e3,
+                };
+            }
+            if changes(&mut rng, 11) && extra > 0 {
+                let i = rng.below(extra as u64) as usize;
+                bytes[i] = rng.next() as u8;
+            }
+            f.push(&bytes, &mut records);
+        }
+        check(
+            &mut encoders[extra],
+            &records,
+            true,
+            &format!("case {case}: {points} points, {extra} extra, rates {rates:?}"),
+        );
+    }
+}
