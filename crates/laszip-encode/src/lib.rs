@@ -43,7 +43,8 @@ pub struct ChunkSizes {
 
 /// Encodes LASzip layered chunks of point format 6 records, each
 /// [`POINT14_RECORD_LEN`] bytes followed by `extra_bytes` extra bytes, as
-/// packed in a LAS file.
+/// packed in a LAS file. One encoder holds about 3 MB of models and layer
+/// buffers, reused from chunk to chunk; keep one per thread.
 ///
 /// ```
 /// use laszip_encode::ChunkEncoder;
@@ -72,7 +73,6 @@ pub struct ChunkSizes {
 /// decoder.decompress_many(&mut decoded).unwrap();
 /// assert_eq!(decoded, records);
 /// ```
-#[derive(Debug)]
 pub struct ChunkEncoder {
     extra_bytes: usize,
     point: Point14Encoder,
@@ -80,6 +80,15 @@ pub struct ChunkEncoder {
     /// Per record byte: the OR of its XOR with the first record's byte
     /// over the chunk (non-zero where the byte changes).
     differences: Vec<u8>,
+}
+
+impl std::fmt::Debug for ChunkEncoder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // The model tables (megabytes) are left out.
+        f.debug_struct("ChunkEncoder")
+            .field("extra_bytes", &self.extra_bytes)
+            .finish_non_exhaustive()
+    }
 }
 
 impl ChunkEncoder {
