@@ -33,8 +33,13 @@ pub(crate) type IntegerCompressor32 = IntegerCompressor<64>;
 pub(crate) type IntegerCompressor16 = IntegerCompressor<32>;
 
 impl<const K: usize> IntegerCompressor<K> {
-    /// A compressor of `bits`-bit correctors (1..=32) in `contexts` contexts.
-    pub(crate) fn new(bits: u32, contexts: u32) -> IntegerCompressor<K> {
+    /// Corrector bits: 32 for `K` = 64, 16 for `K` = 32.
+    const BITS: u32 = if K == 64 { 32 } else { 16 };
+
+    /// A compressor of [`Self::BITS`]-bit correctors in `contexts` contexts.
+    pub(crate) fn new(contexts: u32) -> IntegerCompressor<K> {
+        const { assert!(K == 32 || K == 64) };
+        let bits = Self::BITS;
         let (corr_bits, corr_range, corr_min, corr_max) = if (1..32).contains(&bits) {
             let range = 1u32 << bits;
             let min = -((range / 2) as i32);
@@ -81,11 +86,13 @@ impl<const K: usize> IntegerCompressor<K> {
         context: u32,
     ) {
         let mut c = real.wrapping_sub(prediction);
-        // Fold into [corr_min, corr_max].
-        if c < self.corr_min {
-            c = c.wrapping_add(self.corr_range as i32);
-        } else if c > self.corr_max {
-            c = c.wrapping_sub(self.corr_range as i32);
+        // Fold into [corr_min, corr_max] (32-bit correctors need none).
+        if Self::BITS < 32 {
+            if c < self.corr_min {
+                c = c.wrapping_add(self.corr_range as i32);
+            } else if c > self.corr_max {
+                c = c.wrapping_sub(self.corr_range as i32);
+            }
         }
         // The tightest interval [-(2^k - 1), 2^k] holding c.
         let magnitude = if c <= 0 {

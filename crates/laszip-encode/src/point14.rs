@@ -238,8 +238,9 @@ struct ChannelContext {
     gps_time: IntegerCompressor32,
     gps: GpsSequences,
     last_intensity: [u16; 8],
-    x_median: [Median5; 12],
-    y_median: [Median5; 12],
+    /// By return map context and GPS time change (12 used; 16 for masking).
+    x_median: [Median5; 16],
+    y_median: [Median5; 16],
     last_z: [i32; 8],
 }
 
@@ -261,17 +262,17 @@ impl ChannelContext {
             user_data: models(64, 256),
             gps_multi: SymbolModel::new(GPS_MULTI_TOTAL),
             gps_no_diff: SymbolModel::new(5),
-            dx: IntegerCompressor32::new(32, 2),
-            dy: IntegerCompressor32::new(32, 22),
-            z: IntegerCompressor32::new(32, 20),
-            intensity: IntegerCompressor16::new(16, 4),
-            scan_angle: IntegerCompressor16::new(16, 2),
-            point_source: IntegerCompressor16::new(16, 1),
-            gps_time: IntegerCompressor32::new(32, 9),
+            dx: IntegerCompressor32::new(2),
+            dy: IntegerCompressor32::new(22),
+            z: IntegerCompressor32::new(20),
+            intensity: IntegerCompressor16::new(4),
+            scan_angle: IntegerCompressor16::new(2),
+            point_source: IntegerCompressor16::new(1),
+            gps_time: IntegerCompressor32::new(9),
             gps: GpsSequences::default(),
             last_intensity: [0; 8],
-            x_median: [Median5::default(); 12],
-            y_median: [Median5::default(); 12],
+            x_median: [Median5::default(); 16],
+            y_median: [Median5::default(); 16],
             last_z: [0; 8],
         }
     }
@@ -311,8 +312,8 @@ impl ChannelContext {
         self.gps = GpsSequences::default();
         self.gps.times[0] = last.gps_time;
         self.last_intensity = [last.intensity; 8];
-        self.x_median = [Median5::default(); 12];
-        self.y_median = [Median5::default(); 12];
+        self.x_median = [Median5::default(); 16];
+        self.y_median = [Median5::default(); 16];
         self.last_z = [last.z; 8];
         self.unused = false;
     }
@@ -481,8 +482,8 @@ impl Point14Encoder {
             self.item_context = 0;
         }
         // From here on the last point is that of the current channel.
-        let ctx = &mut *self.contexts[self.current];
-        let last = &mut self.last[self.current];
+        let ctx = &mut *self.contexts[self.current & 3];
+        let last = &mut self.last[self.current & 3];
 
         if changed_values & (1 << 2) != 0 {
             xy.encode_symbol(
@@ -501,10 +502,10 @@ impl Point14Encoder {
         }
 
         let m = usize::from(NUMBER_RETURN_MAP_6CTX[usize::from(n)][usize::from(r)]);
-        let l = usize::from(NUMBER_RETURN_LEVEL_8CT[usize::from(n)][usize::from(r)]);
+        let l = usize::from(NUMBER_RETURN_LEVEL_8CT[usize::from(n)][usize::from(r)]) & 7;
         let cpr = 2 * u32::from(r == 1) + u32::from(r >= n);
         let single = u32::from(n == 1);
-        let median_index = (m << 1) | usize::from(gps_time_changed);
+        let median_index = ((m << 1) | usize::from(gps_time_changed)) & 15;
 
         let dx = point.x.wrapping_sub(last.x);
         ctx.dx
@@ -538,7 +539,7 @@ impl Point14Encoder {
             );
         }
         if self.changes.intensity {
-            let index = ((cpr << 1) | u32::from(gps_time_changed)) as usize;
+            let index = ((cpr << 1) | u32::from(gps_time_changed)) as usize & 7;
             ctx.intensity.compress(
                 &mut self.layers.intensity,
                 i32::from(ctx.last_intensity[index]),
