@@ -6,8 +6,12 @@
 //! A k-nearest query looks at the 3 × 3 × 3 cubes around the query's own
 //! and is answered there when its k-th distance is shorter than the
 //! distance to the faces of that block (proven: no point outside is
-//! nearer); otherwise (sparse points, outliers) a best-first descent of the
-//! octree answers it. Distances are squared Euclidean in f64 on the
+//! nearer); otherwise at the 3 × 3 × 3 block of double cubes (octree level
+//! 1), with the same proof; otherwise (sparse points, outliers) a
+//! best-first descent of the octree answers it. The cube size follows the
+//! window's density (about eight points per occupied cube), so the first
+//! block answers nearly every query of a LiDAR cloud. All queries of one
+//! cube share its block; cubes are answered in parallel (rayon). Distances are squared Euclidean in f64 on the
 //! coordinates as given, `dx·dx + dy·dy + dz·dz`, so a query's answer is the
 //! same bit for bit whatever window it is asked in.
 
@@ -253,15 +257,16 @@ impl CellGrid {
             .max(extent[1] * extent[2]);
         let n = points.len().max(1) as f64;
         let mut cell_m = (area * POINTS_PER_CELL / n).sqrt();
-        let mut grid = CellGrid::sorted(points, min, extent, cell_m);
+        let grid = CellGrid::sorted(points, min, extent, cell_m);
         // One correction when the points are not spread as a surface over
         // the box (walls in a street, a cloud along a line): rescale by the
-        // occupancy measured.
+        // occupancy measured (the first grid freed first: one grid at a time).
         let occupied = grid.cell_starts.len().saturating_sub(1).max(1) as f64;
         let per_cell = n / occupied;
         if !(POINTS_PER_CELL / 2.0..=POINTS_PER_CELL * 2.0).contains(&per_cell) {
+            drop(grid);
             cell_m *= (POINTS_PER_CELL / per_cell).sqrt();
-            grid = CellGrid::sorted(points, min, extent, cell_m);
+            return Ok(CellGrid::sorted(points, min, extent, cell_m));
         }
         Ok(grid)
     }
