@@ -142,6 +142,52 @@ impl Nearest {
     }
 }
 
+/// The points of one block in columns, for the brute-force scan of each
+/// query of its centre cube (a loop the compiler vectorises).
+#[derive(Debug, Default)]
+struct Candidates {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    /// Squared distances to the current query, m².
+    d2: Vec<f64>,
+}
+
+impl Candidates {
+    /// Gathers the points of `nodes`, in order.
+    fn gather(&mut self, positions: &[[f64; 3]], nodes: &[BlockNode]) {
+        self.x.clear();
+        self.y.clear();
+        self.z.clear();
+        for node in nodes {
+            for p in &positions[node.points.clone()] {
+                self.x.push(p[0]);
+                self.y.push(p[1]);
+                self.z.push(p[2]);
+            }
+        }
+        self.d2.resize(self.x.len(), 0.0);
+    }
+
+    /// Offers every candidate but number `skip` (the query itself) to
+    /// `nearest`: the squared distances `dx·dx + dy·dy + dz·dz`, as
+    /// [`squared_distance`] computes them.
+    fn offer_all(&mut self, q: &[f64; 3], skip: usize, nearest: &mut Nearest) {
+        let n = self.x.len();
+        let (x, y, z, d2) = (&self.x[..n], &self.y[..n], &self.z[..n], &mut self.d2[..n]);
+        for i in 0..n {
+            let (dx, dy, dz) = (q[0] - x[i], q[1] - y[i], q[2] - z[i]);
+            d2[i] = dx * dx + dy * dy + dz * dz;
+        }
+        if let Some(own) = d2.get_mut(skip) {
+            *own = f64::INFINITY;
+        }
+        for &d in d2.iter() {
+            nearest.offer(d);
+        }
+    }
+}
+
 /// Open-addressing table from an occupied cube's Morton key to its index
 /// in the table of occupied cubes.
 #[derive(Debug, Clone)]
@@ -526,9 +572,10 @@ impl CellGrid {
                     Vec::with_capacity(27),
                     Vec::with_capacity(27),
                     Vec::with_capacity(27),
+                    Candidates::default(),
                 )
             },
-            |(nearest, block, wide_block, radius_block), (start, out)| {
+            |(nearest, block, wide_block, radius_block, candidates), (start, out)| {
                 if !self.original[start..start + out.len()]
                     .iter()
                     .any(|&o| (o as usize) < queries)
@@ -539,6 +586,12 @@ impl CellGrid {
                 // The cube's own block, and the radius level's block, are
                 // the same for every point of the cube (clearances differ).
                 self.block(0, cube, block);
+                // The block's points, the centre cube's first (so sorted
+                // point `start + at` is candidate `at`), gathered once for
+                // all queries of the cube.
+                if k > 0 {
+                    candidates.gather(&self.positions, block);
+                }
                 // The block of cubes twice as large, for the points whose
                 // k-th neighbour lies beyond the first (built when needed).
                 let wide = cube.map(|c| c >> 1);
@@ -555,7 +608,7 @@ impl CellGrid {
                     let q = &self.positions[j];
                     nearest.reset();
                     if k > 0 {
-                        self.scan(q, j, block, nearest);
+                        candidates.offer_all(q, at, nearest);
                         let mut proven = nearest.proven(self.clearance(0, cube, q));
                         if !proven && self.top_level >= 1 {
                             if !wide_ready {

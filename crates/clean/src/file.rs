@@ -5,29 +5,35 @@
 //!    one window per ring) run on each slab; points left for the spatial
 //!    filters are spilled (index and position, 32 bytes) to the file of
 //!    their tile (a square of the x/y grid) in a temporary folder beside
-//!    the output.
-//! 2. **Neighbours**: each tile with the points of its 8 neighbours within
-//!    the margin is one window; k-NN mean distances and radius counts of
-//!    the tile's own points are answered on its sorted-cell grid
-//!    ([`crate::cell_grid::CellGrid`]), in parallel. A radius query is
-//!    exact when the margin is ≥ the radius (enforced); a k-NN answer is
-//!    exact when the k-th neighbour is nearer than the
+//!    the output, and, for the neighbour filters, to the margin file of
+//!    each of the 8 tiles around whose window holds them. Records are
+//!    staged per slab and appended in bulk.
+//! 2. **Neighbours**: each tile's own file and its margin file (the points
+//!    of its 8 neighbours within the margin) make one window; k-NN mean
+//!    distances and radius counts of the tile's own points are answered
+//!    on its sorted-cell grid ([`crate::cell_grid::CellGrid`]), in
+//!    parallel, while the next tile's window is read and its grid built.
+//!    A radius query is exact when the margin is ≥ the radius (enforced);
+//!    a k-NN answer is exact when the k-th neighbour is nearer than the
 //!    window's edge, and the points for which that is not proven are
 //!    counted ([`FilterSummary::statistical_unproven`]).
 //! 3. **Threshold**: mean + n·σ of the mean distances of all points, summed
 //!    in file order (the same sum as in memory).
 //! 4. **Voxels**: tiles are aligned on the voxel grid, so each voxel lies in
-//!    one tile.
+//!    one tile; as many tiles as threads are decimated at a time.
 //! 5. **Write**: the input is read again and the kept points (and with
 //!    `--classify` the noise, re-classed) written in their original order.
 //!
-//! Memory: one window and its grid, plus 1 byte per point (verdict), 4
-//! more with the statistical filter (mean distance), and one entry per
-//! voxel in centroid mode.
+//! Memory: two windows and their grids (the one answered, the next one
+//! built; about 100 bytes per window point at the peak of a build), one
+//! slab's staged records (32 bytes per point, more for the margins), plus
+//! 1 byte per point of the cloud (verdict), 4 more with the statistical
+//! filter (mean distance), and one entry per voxel in centroid mode. Disk:
+//! 32 bytes per spilled point, plus the margins' copies.
 
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Read, Write};
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 use georef::las_output::{
@@ -36,13 +42,16 @@ use georef::las_output::{
 use inspect::cloud::ExtraBytesField;
 use inspect::{CloudReader, Dimension};
 
+use rayon::prelude::*;
+
+use crate::cell_grid::CellGrid;
 use crate::config::{FilterConfig, NoiseAction};
 use crate::error::{Error, Result};
 use crate::ghost::GhostStream;
 use crate::memory::{Attributes, FilterOutcome, check_dimensions, finish_summary, select};
-use crate::neighbours::{WindowEdges, neighbour_answers, statistical_threshold};
+use crate::neighbours::{WindowEdges, grid_answers, statistical_threshold};
 use crate::verdict::{FilterSummary, Verdict};
-use crate::voxel::decimate;
+use crate::voxel::{VoxelPick, decimate};
 
 /// Points per slab read from the input.
 pub const SLAB_POINTS: usize = 262_144;
@@ -144,6 +153,16 @@ impl Grid {
         c[1] * self.n[0] + c[0]
     }
 
+    /// The tiles around tile `c` (up to 8), row by row.
+    fn around(&self, c: [usize; 2]) -> impl Iterator<Item = [usize; 2]> + '_ {
+        let (n0, n1) = (self.n[0], self.n[1]);
+        (c[1].saturating_sub(1)..=(c[1] + 1).min(n1 - 1))
+            .flat_map(move |ny| {
+                (c[0].saturating_sub(1)..=(c[0] + 1).min(n0 - 1)).map(move |nx| [nx, ny])
+            })
+            .filter(move |&n| n != c)
+    }
+
     /// The window of a tile: its box widened by the margin, unbounded on
     /// the sides where the grid ends.
     fn edges(&self, c: [usize; 2]) -> WindowEdges {
@@ -161,76 +180,182 @@ impl Grid {
     }
 }
 
-/// Spill files of the tiles.
+/// Which of a tile's two spill files.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+enum Part {
+    /// The tile's own points.
+    Own,
+    /// The points of the 8 tiles around that lie in the tile's window.
+    Margin,
+}
+
+/// Bytes of one spilled point: index (u64), x, y, z (f64 metres), little-endian.
+const RECORD: usize = 32;
+
+fn encode(index: u64, p: &[f64; 3]) -> [u8; RECORD] {
+    let mut rec = [0u8; RECORD];
+    rec[0..8].copy_from_slice(&index.to_le_bytes());
+    for a in 0..3 {
+        rec[8 + 8 * a..16 + 8 * a].copy_from_slice(&p[a].to_le_bytes());
+    }
+    rec
+}
+
+fn decode(rec: &[u8]) -> (u64, [f64; 3]) {
+    let g = |i: usize| {
+        let mut b = [0u8; 8];
+        if let Some(s) = rec.get(i..i + 8) {
+            b.copy_from_slice(s);
+        }
+        b
+    };
+    (
+        u64::from_le_bytes(g(0)),
+        [0, 1, 2].map(|a| f64::from_le_bytes(g(8 + 8 * a))),
+    )
+}
+
+/// Spill files of the tiles. Records are staged per slab in memory, one
+/// buffer per file, and appended to the files in bulk at the slab's end.
 struct Spill {
     dir: tempfile::TempDir,
-    writers: HashMap<usize, BufWriter<File>>,
+    files: HashMap<(usize, Part), File>,
+    /// The staged records of each file written to in this slab.
+    staged: Vec<((usize, Part), Vec<u8>)>,
+    /// Where each file's buffer is in `staged`.
+    slots: HashMap<(usize, Part), usize>,
+    /// The last buffer written to of each part: consecutive points share
+    /// their tile.
+    last: [Option<((usize, Part), usize)>; 2],
 }
 
 impl Spill {
-    fn path(&self, tile: usize) -> PathBuf {
-        self.dir.path().join(format!("tile-{tile}.bin"))
+    fn path(&self, tile: usize, part: Part) -> PathBuf {
+        let kind = match part {
+            Part::Own => "tile",
+            Part::Margin => "margin",
+        };
+        self.dir.path().join(format!("{kind}-{tile}.bin"))
     }
 
-    fn push(&mut self, tile: usize, index: u64, p: &[f64; 3]) -> Result<()> {
-        // The path is formatted only to open the file or name an error:
-        // this runs once per point.
-        let w = match self.writers.entry(tile) {
-            std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
-            std::collections::hash_map::Entry::Vacant(e) => {
-                let path = self.dir.path().join(format!("tile-{tile}.bin"));
-                let f = File::create(&path).map_err(|source| Error::Io { path, source })?;
-                e.insert(BufWriter::with_capacity(1 << 16, f))
+    fn push(&mut self, tile: usize, part: Part, index: u64, p: &[f64; 3]) {
+        let key = (tile, part);
+        let last = &mut self.last[part as usize];
+        let at = match *last {
+            Some((k, at)) if k == key => at,
+            _ => {
+                let n = self.staged.len();
+                let at = *self.slots.entry(key).or_insert(n);
+                if at == n {
+                    self.staged.push((key, Vec::new()));
+                }
+                *last = Some((key, at));
+                at
             }
         };
-        let mut rec = [0u8; 32];
-        rec[0..8].copy_from_slice(&index.to_le_bytes());
-        for a in 0..3 {
-            rec[8 + 8 * a..16 + 8 * a].copy_from_slice(&p[a].to_le_bytes());
-        }
-        w.write_all(&rec).map_err(|source| Error::Io {
-            path: self.dir.path().join(format!("tile-{tile}.bin")),
-            source,
-        })
+        self.staged[at].1.extend_from_slice(&encode(index, p));
     }
 
-    fn close(&mut self) -> Result<()> {
-        for (tile, mut w) in self.writers.drain() {
-            w.flush().map_err(|source| Error::Io {
-                path: self.dir.path().join(format!("tile-{tile}.bin")),
-                source,
-            })?;
+    /// Appends the staged records to their files.
+    fn flush(&mut self) -> Result<()> {
+        for (key, buf) in &mut self.staged {
+            if buf.is_empty() {
+                continue;
+            }
+            let path = self.dir.path().join(match key.1 {
+                Part::Own => format!("tile-{}.bin", key.0),
+                Part::Margin => format!("margin-{}.bin", key.0),
+            });
+            let file = match self.files.entry(*key) {
+                std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+                std::collections::hash_map::Entry::Vacant(e) => {
+                    e.insert(File::create(&path).map_err(|source| Error::Io {
+                        path: path.clone(),
+                        source,
+                    })?)
+                }
+            };
+            file.write_all(buf)
+                .map_err(|source| Error::Io { path, source })?;
+            buf.clear();
         }
         Ok(())
     }
 
-    /// Calls `f` with every (index, position) of a tile, in file order.
-    fn read(&self, tile: usize, mut f: impl FnMut(u64, [f64; 3])) -> Result<()> {
-        let path = self.path(tile);
-        let file = match File::open(&path) {
+    fn close(&mut self) -> Result<()> {
+        self.flush()?;
+        self.staged = Vec::new();
+        self.slots = HashMap::new();
+        self.last = [None; 2];
+        self.files.clear();
+        Ok(())
+    }
+
+    /// The records of a file, in the order written, whole (empty when
+    /// the tile got none).
+    fn read(&self, tile: usize, part: Part) -> Result<Vec<u8>> {
+        let path = self.path(tile, part);
+        let mut file = match File::open(&path) {
             Ok(f) => f,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
             Err(source) => return Err(Error::Io { path, source }),
         };
-        let mut r = BufReader::with_capacity(1 << 16, file);
-        let mut rec = [0u8; 32];
-        loop {
-            match r.read_exact(&mut rec) {
-                Ok(()) => {}
-                Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Ok(()),
-                Err(source) => return Err(Error::Io { path, source }),
-            }
-            let g = |i: usize| {
-                let mut b = [0u8; 8];
-                b.copy_from_slice(&rec[i..i + 8]);
-                b
-            };
-            f(
-                u64::from_le_bytes(g(0)),
-                [0, 1, 2].map(|a| f64::from_le_bytes(g(8 + 8 * a))),
-            );
-        }
+        let mut bytes = Vec::new();
+        file.read_to_end(&mut bytes)
+            .map_err(|source| Error::Io { path, source })?;
+        Ok(bytes)
     }
+
+    /// The (index, position) of a file's records for which `keep(index)`
+    /// holds, in file order, decoded in parallel.
+    fn points(
+        &self,
+        tile: usize,
+        part: Part,
+        keep: impl Fn(u64) -> bool + Sync,
+    ) -> Result<Vec<(u64, [f64; 3])>> {
+        let bytes = self.read(tile, part)?;
+        Ok(bytes
+            .par_chunks_exact(RECORD)
+            .with_min_len(4096)
+            .map(decode)
+            .filter(|(i, _)| keep(*i))
+            .collect())
+    }
+}
+
+/// One tile's window: the grid of its points (the tile's own first, then
+/// the margin's) and the input index of each own point.
+struct Window {
+    core_index: Vec<u64>,
+    edges: WindowEdges,
+    grid: CellGrid,
+}
+
+/// Builds the window of tile `c` from its spill files, with the points whose
+/// verdict `in_set` accepts; `None` when the tile has none of its own.
+fn build_window(
+    spill: &Spill,
+    grid: &Grid,
+    c: [usize; 2],
+    in_set: &(dyn Fn(u64) -> bool + Sync),
+) -> Result<Option<Window>> {
+    let tile = grid.id(c);
+    let own = spill.points(tile, Part::Own, in_set)?;
+    if own.is_empty() {
+        return Ok(None);
+    }
+    let margin = spill.points(tile, Part::Margin, in_set)?;
+    let mut window: Vec<[f64; 3]> = Vec::with_capacity(own.len() + margin.len());
+    window.par_extend(own.par_iter().map(|(_, p)| *p));
+    window.par_extend(margin.par_iter().map(|(_, p)| *p));
+    drop(margin);
+    let core_index = own.into_par_iter().map(|(i, _)| i).collect();
+    Ok(Some(Window {
+        core_index,
+        edges: grid.edges(c),
+        grid: CellGrid::new(&window)?,
+    }))
 }
 
 /// What a cloud file holds that the filters read.
@@ -289,6 +414,7 @@ pub fn classify_file(
     )?;
     let grid = Grid::new(info.min, info.max, info.points, config, tiles);
     let spatial = config.needs_neighbours() || config.voxel.is_some();
+    let margins = config.needs_neighbours();
     let spill_parent = input
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -302,7 +428,10 @@ pub fn classify_file(
                 path: spill_parent.to_path_buf(),
                 source,
             })?,
-        writers: HashMap::new(),
+        files: HashMap::new(),
+        staged: Vec::new(),
+        slots: HashMap::new(),
+        last: [None; 2],
     };
     let mut verdicts: Vec<Verdict> = Vec::with_capacity(usize::try_from(info.points).unwrap_or(0));
     let mut ghost_stream = config.ghosts.map(GhostStream::new);
@@ -357,7 +486,15 @@ pub fn classify_file(
                     s.push(index, ring as u16, t, r, &mut |g| ghosts.push(g));
                 }
                 if spatial {
-                    spill.push(grid.id(grid.cell(&p)), index, &p)?;
+                    let c = grid.cell(&p);
+                    spill.push(grid.id(c), Part::Own, index, &p);
+                    if margins {
+                        for n in grid.around(c) {
+                            if grid.edges(n).holds(&p) {
+                                spill.push(grid.id(n), Part::Margin, index, &p);
+                            }
+                        }
+                    }
                 }
             }
             index += 1;
@@ -365,6 +502,7 @@ pub fn classify_file(
         for g in ghosts.drain(..) {
             verdicts[g as usize] = Verdict::Ghost;
         }
+        spill.flush()?;
         progress(Stage::Read, index);
     }
     let mut summary = FilterSummary {
@@ -388,57 +526,53 @@ pub fn classify_file(
             Vec::new()
         };
         let in_set = |v: Verdict| matches!(v, Verdict::Keep | Verdict::Radius);
-        let mut done = 0u64;
-        for cy in 0..grid.n[1] {
-            for cx in 0..grid.n[0] {
-                let c = [cx, cy];
-                let edges = grid.edges(c);
-                let mut window: Vec<[f64; 3]> = Vec::new();
-                let mut core_index: Vec<u64> = Vec::new();
-                spill.read(grid.id(c), |i, p| {
-                    if in_set(verdicts[i as usize]) {
-                        window.push(p);
-                        core_index.push(i);
+        // Radius verdicts set by a window stay in the set: the next
+        // window's build does not depend on this window's answers, so it
+        // runs while they are computed (two windows in flight).
+        let coords: Vec<[usize; 2]> = (0..grid.n[1])
+            .flat_map(|cy| (0..grid.n[0]).map(move |cx| [cx, cy]))
+            .collect();
+        let mut pending = {
+            let verdicts = &verdicts;
+            let keep = move |i: u64| verdicts.get(i as usize).is_some_and(|&v| in_set(v));
+            build_window(&spill, &grid, coords[0], &keep)?
+        };
+        for (done, at) in (1..=coords.len() as u64).zip(1..) {
+            let current = pending.take();
+            let (answers, next) = {
+                let verdicts = &verdicts;
+                let keep = move |i: u64| verdicts.get(i as usize).is_some_and(|&v| in_set(v));
+                rayon::join(
+                    || {
+                        current.as_ref().map(|w| {
+                            grid_answers(
+                                &w.grid,
+                                w.core_index.len(),
+                                w.edges,
+                                config.statistical,
+                                config.radius,
+                            )
+                        })
+                    },
+                    || match coords.get(at) {
+                        Some(&c) => build_window(&spill, &grid, c, &keep),
+                        None => Ok(None),
+                    },
+                )
+            };
+            pending = next?;
+            if let (Some(w), Some(answers)) = (current, answers) {
+                summary.statistical_unproven += answers.unproven;
+                for (at, &i) in w.core_index.iter().enumerate() {
+                    if config.statistical.is_some() {
+                        mean_distance[i as usize] = answers.mean_distance_m[at];
                     }
-                })?;
-                if !core_index.is_empty() {
-                    for ny in cy.saturating_sub(1)..=(cy + 1).min(grid.n[1] - 1) {
-                        for nx in cx.saturating_sub(1)..=(cx + 1).min(grid.n[0] - 1) {
-                            if [nx, ny] == c {
-                                continue;
-                            }
-                            spill.read(grid.id([nx, ny]), |i, p| {
-                                if in_set(verdicts[i as usize])
-                                    && p[0] >= edges.min[0]
-                                    && p[0] <= edges.max[0]
-                                    && p[1] >= edges.min[1]
-                                    && p[1] <= edges.max[1]
-                                {
-                                    window.push(p);
-                                }
-                            })?;
-                        }
-                    }
-                    let answers = neighbour_answers(
-                        &window,
-                        core_index.len(),
-                        edges,
-                        config.statistical,
-                        config.radius,
-                    )?;
-                    summary.statistical_unproven += answers.unproven;
-                    for (at, &i) in core_index.iter().enumerate() {
-                        if config.statistical.is_some() {
-                            mean_distance[i as usize] = answers.mean_distance_m[at];
-                        }
-                        if answers.radius_outlier[at] {
-                            verdicts[i as usize] = Verdict::Radius;
-                        }
+                    if answers.radius_outlier[at] {
+                        verdicts[i as usize] = Verdict::Radius;
                     }
                 }
-                done += 1;
-                progress(Stage::Neighbours, done);
             }
+            progress(Stage::Neighbours, done);
         }
         if let Some(s) = config.statistical
             && let Some((mean, sigma, threshold)) = statistical_threshold(&mean_distance, s.n_sigma)
@@ -455,20 +589,30 @@ pub fn classify_file(
     }
     let mut centroids = HashMap::new();
     if let Some(vc) = config.voxel {
-        for tile in 0..grid.n[0] * grid.n[1] {
-            let mut candidates: Vec<(u64, [f64; 3])> = Vec::new();
-            spill.read(tile, |i, p| {
-                if verdicts[i as usize] == Verdict::Keep {
-                    candidates.push((i, p));
+        // As many tiles at a time as threads: each voxel lies in one tile,
+        // so tiles are decided independently.
+        let tiles: Vec<usize> = (0..grid.n[0] * grid.n[1]).collect();
+        for batch in tiles.chunks(rayon::current_num_threads().max(1)) {
+            let decided: Vec<Result<(Vec<u64>, Vec<VoxelPick>)>> = batch
+                .par_iter()
+                .with_max_len(1)
+                .map(|&tile| {
+                    let keep = |i: u64| verdicts.get(i as usize) == Some(&Verdict::Keep);
+                    let candidates = spill.points(tile, Part::Own, keep)?;
+                    let picks = decimate(&candidates, vc);
+                    Ok((candidates.into_iter().map(|(i, _)| i).collect(), picks))
+                })
+                .collect();
+            for d in decided {
+                let (candidates, picks) = d?;
+                for i in candidates {
+                    verdicts[i as usize] = Verdict::Decimated;
                 }
-            })?;
-            for &(i, _) in &candidates {
-                verdicts[i as usize] = Verdict::Decimated;
-            }
-            for pick in decimate(&candidates, vc) {
-                verdicts[pick.index as usize] = Verdict::Keep;
-                if let Some(c) = pick.centroid {
-                    centroids.insert(pick.index, c);
+                for pick in picks {
+                    verdicts[pick.index as usize] = Verdict::Keep;
+                    if let Some(c) = pick.centroid {
+                        centroids.insert(pick.index, c);
+                    }
                 }
             }
         }

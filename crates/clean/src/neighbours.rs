@@ -23,6 +23,11 @@ impl WindowEdges {
         max: [f64::INFINITY; 2],
     };
 
+    /// Whether the window holds `p`'s x, y (its edges included).
+    pub fn holds(&self, p: &[f64; 3]) -> bool {
+        p[0] >= self.min[0] && p[0] <= self.max[0] && p[1] >= self.min[1] && p[1] <= self.max[1]
+    }
+
     fn clearance(&self, p: &[f64; 3]) -> f64 {
         (p[0] - self.min[0])
             .min(self.max[0] - p[0])
@@ -59,6 +64,19 @@ pub fn neighbour_answers(
         return Ok(NeighbourAnswers::default());
     }
     let grid = CellGrid::new(window)?;
+    Ok(grid_answers(&grid, core, edges, statistical, radius))
+}
+
+/// [`neighbour_answers`] on the window's grid already built (so that the
+/// next window's grid can be built meanwhile): the first `core` points of
+/// the window the grid was built on are answered.
+pub fn grid_answers(
+    grid: &CellGrid,
+    core: usize,
+    edges: WindowEdges,
+    statistical: Option<StatisticalConfig>,
+    radius: Option<RadiusConfig>,
+) -> NeighbourAnswers {
     let k = statistical.map_or(0, |s| s.k);
     let answers = grid.neighbours(core, k, radius.map(|r| r.radius_m), |_, p, d2, within| {
         let (mut mean, mut unproven) = (f32::NAN, false);
@@ -98,7 +116,7 @@ pub fn neighbour_answers(
         out.radius_outlier.push(r);
         out.unproven += u64::from(u);
     }
-    Ok(out)
+    out
 }
 
 /// Mean and standard deviation of the finite values, summed in order (f64),
