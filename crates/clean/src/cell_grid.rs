@@ -89,17 +89,21 @@ impl BlockNode {
 /// stands for "none yet".
 struct Nearest {
     d2: Vec<f64>,
+    /// How many of `d2` are distances found (the rest are ∞).
+    filled: usize,
 }
 
 impl Nearest {
     fn new(k: usize) -> Nearest {
         Nearest {
             d2: vec![f64::INFINITY; k],
+            filled: 0,
         }
     }
 
     fn reset(&mut self) {
         self.d2.fill(f64::INFINITY);
+        self.filled = 0;
     }
 
     /// The bound a candidate must beat: the k-th distance so far, m².
@@ -114,8 +118,7 @@ impl Nearest {
 
     /// The distances found, ascending, m².
     fn found(&self) -> &[f64] {
-        let n = self.d2.partition_point(|d| d.is_finite());
-        &self.d2[..n]
+        &self.d2[..self.filled]
     }
 
     /// Whether no point beyond `clearance` (metres) of the query can
@@ -128,12 +131,15 @@ impl Nearest {
         }
     }
 
+    #[inline]
     fn offer(&mut self, d2: f64) {
         if d2 >= self.bound() {
             return;
         }
-        // Insertion from the end: k is small.
-        let mut at = self.d2.len() - 1;
+        // Insertion from the first free slot (the last when full): k is
+        // small.
+        let mut at = self.filled.min(self.d2.len() - 1);
+        self.filled = (self.filled + 1).min(self.d2.len());
         while at > 0 && self.d2[at - 1] > d2 {
             self.d2[at] = self.d2[at - 1];
             at -= 1;
@@ -151,6 +157,8 @@ struct Candidates {
     z: Vec<f64>,
     /// Squared distances to the current query, m².
     d2: Vec<f64>,
+    /// Those within the bound of the current query, m².
+    within: Vec<f64>,
 }
 
 impl Candidates {
@@ -167,12 +175,15 @@ impl Candidates {
             }
         }
         self.d2.resize(self.x.len(), 0.0);
+        self.within.resize(self.x.len(), 0.0);
     }
 
-    /// Offers every candidate but number `skip` (the query itself) to
-    /// `nearest`: the squared distances `dx·dx + dy·dy + dz·dz`, as
-    /// [`squared_distance`] computes them.
-    fn offer_all(&mut self, q: &[f64; 3], skip: usize, nearest: &mut Nearest) {
+    /// Offers every candidate but number `skip` (the query itself) whose
+    /// squared distance is at most `bound2` (m²) to `nearest`: the squared
+    /// distances `dx·dx + dy·dy + dz·dz`, as [`squared_distance`] computes
+    /// them. The k nearest within the bound are those of all candidates
+    /// when k of them lie within it.
+    fn offer_within(&mut self, q: &[f64; 3], skip: usize, bound2: f64, nearest: &mut Nearest) {
         let n = self.x.len();
         let (x, y, z, d2) = (&self.x[..n], &self.y[..n], &self.z[..n], &mut self.d2[..n]);
         for i in 0..n {
@@ -182,19 +193,32 @@ impl Candidates {
         if let Some(own) = d2.get_mut(skip) {
             *own = f64::INFINITY;
         }
+        // Branch-free compaction: most candidates lie beyond the bound.
+        let within = &mut self.within[..n];
+        // After i candidates m ≤ i: the write is in bounds.
+        let mut m = 0;
         for &d in d2.iter() {
+            within[m] = d;
+            m += usize::from(d <= bound2);
+        }
+        for &d in &within[..m] {
             nearest.offer(d);
         }
     }
 }
 
 /// Open-addressing table from an occupied cube's Morton key to its index
-/// in the table of occupied cubes.
+/// in the table of occupied cubes. The cubes of one group of 4 × 4 × 4
+/// (a key's low 6 bits) hash to one run of 64 slots, so that the 27
+/// lookups of a block, and the blocks of the next cubes in key order, fall
+/// in a few cache lines.
 #[derive(Debug, Clone)]
 struct CubeIndex {
     /// (key, index); `EMPTY` keys are free slots.
     slots: Vec<(u64, u32)>,
     shift: u32,
+    /// Low key bits kept as the slot's low bits (0 for small tables).
+    group_bits: u32,
 }
 
 impl CubeIndex {
@@ -206,9 +230,11 @@ impl CubeIndex {
             .next_power_of_two()
             .trailing_zeros()
             .max(1);
+        let group_bits = if bits > 7 { 6 } else { 0 };
         let mut index = CubeIndex {
             slots: vec![(Self::EMPTY, 0); 1 << bits],
-            shift: 64 - bits,
+            shift: 64 - (bits - group_bits),
+            group_bits,
         };
         let mask = index.slots.len() - 1;
         for (i, &key) in keys.iter().enumerate() {
@@ -222,7 +248,13 @@ impl CubeIndex {
     }
 
     fn slot(&self, key: u64) -> usize {
-        (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize
+        let g = self.group_bits;
+        let h = (key >> g).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        // The group's run, and a permutation of the run's slots that differs
+        // between groups (groups sharing a run would collide slot for slot:
+        // the cubes of surfaces of one orientation have the same low bits).
+        let (group, perm) = (h >> self.shift, h >> (self.shift - 6));
+        (group << g | (key ^ perm) & ((1 << g) - 1)) as usize
     }
 
     fn get(&self, key: u64) -> Option<usize> {
@@ -384,6 +416,22 @@ impl CellGrid {
                 None => 0..0,
             };
         }
+        if level == 1 {
+            // The 8 cubes of the node follow each other in key order; they
+            // lie in one group of the cube index (no search of the keys).
+            let (mut lo, mut hi) = (u32::MAX, 0);
+            for child in 0..8 {
+                if let Some(at) = self.cube_index.get(prefix << 3 | child) {
+                    lo = lo.min(self.cell_starts[at]);
+                    hi = hi.max(self.cell_starts[at + 1]);
+                }
+            }
+            return if lo < hi {
+                lo as usize..hi as usize
+            } else {
+                0..0
+            };
+        }
         let shift = 3 * level;
         let lo = self.keys.partition_point(|&k| k >> shift < prefix);
         let hi = lo + self.keys[lo..].partition_point(|&k| k >> shift == prefix);
@@ -463,10 +511,11 @@ impl CellGrid {
                 }
             }
         }
-        // The centre first: it fills the k nearest soonest.
-        if let Some(at) = nodes[centre_at..].iter().position(|n| n.corner == centre) {
-            nodes.swap(centre_at, centre_at + at);
-        }
+        // The centre first: it fills the k nearest soonest; then the nodes
+        // sharing a face with it, an edge, a corner (nearer points first:
+        // fewer insertions into the k nearest).
+        let rank = |n: &BlockNode| (0..3).map(|a| n.corner[a].abs_diff(centre[a])).sum::<u64>();
+        nodes[centre_at..].sort_unstable_by_key(rank);
     }
 
     /// Squared distance from `q` to the box of the node of `level` at node
@@ -608,8 +657,9 @@ impl CellGrid {
                     let q = &self.positions[j];
                     nearest.reset();
                     if k > 0 {
-                        candidates.offer_all(q, at, nearest);
-                        let mut proven = nearest.proven(self.clearance(0, cube, q));
+                        let clearance = self.clearance(0, cube, q);
+                        candidates.offer_within(q, at, clearance * clearance, nearest);
+                        let mut proven = nearest.proven(clearance);
                         if !proven && self.top_level >= 1 {
                             if !wide_ready {
                                 self.block(1, wide, wide_block);
