@@ -270,6 +270,36 @@ impl CubeIndex {
     }
 }
 
+/// Sorts `(key, index)` pairs by key, then index, when they come in
+/// increasing index order (as `sort_unstable` of the pairs would): a least
+/// significant digit radix sort (stable passes of 11 bits) over the bits
+/// the keys use.
+pub(crate) fn radix_sort(pairs: &mut Vec<(u64, u32)>) {
+    const DIGIT: u32 = 11;
+    let used = pairs.iter().fold(0, |m, e| m | e.0);
+    let bits = 64 - used.leading_zeros();
+    let mut out = vec![(0u64, 0u32); pairs.len()];
+    let mut shift = 0;
+    while shift < bits {
+        let digit = |e: &(u64, u32)| ((e.0 >> shift) & ((1 << DIGIT) - 1)) as usize;
+        let mut starts = vec![0usize; 1 << DIGIT];
+        for e in pairs.iter() {
+            starts[digit(e)] += 1;
+        }
+        let mut sum = 0;
+        for s in starts.iter_mut() {
+            (*s, sum) = (sum, sum + *s);
+        }
+        for e in pairs.iter() {
+            let d = digit(e);
+            out[starts[d]] = *e;
+            starts[d] += 1;
+        }
+        std::mem::swap(pairs, &mut out);
+        shift += DIGIT;
+    }
+}
+
 fn squared_distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
     dx * dx + dy * dy + dz * dz
@@ -357,32 +387,32 @@ impl CellGrid {
             cell_m = if widest > 0.0 { widest } else { 1.0 };
         }
         cell_m = cell_m.max(widest / limit).max(f64::MIN_POSITIVE);
+        // (p − origin) / cell ≥ 0 (NaN, −0 made 0): truncation is the floor.
         let cube = |p: &[f64; 3]| {
-            [0, 1, 2]
-                .map(|a| (((p[a] - origin[a]) / cell_m).floor().max(0.0) as u64).min(limit as u64))
+            [0, 1, 2].map(|a| (((p[a] - origin[a]) / cell_m).max(0.0) as u64).min(limit as u64))
         };
         let mut order: Vec<(u64, u32)> = points
             .par_iter()
             .enumerate()
             .map(|(i, p)| (morton(cube(p)), i as u32))
             .collect();
-        order.par_sort_unstable();
-        let mut cells = [1u64; 3];
-        for p in points {
-            let c = cube(p);
-            for a in 0..3 {
-                cells[a] = cells[a].max(c[a] + 1);
-            }
-        }
+        radix_sort(&mut order);
+        let highest = points
+            .par_iter()
+            .map(cube)
+            .reduce(|| [0; 3], |a, b| [0, 1, 2].map(|i| a[i].max(b[i])));
+        let cells = highest.map(|c| c + 1);
         let widest_cells = cells[0].max(cells[1]).max(cells[2]);
         let top_level = 64 - (widest_cells - 1).leading_zeros();
-        let (mut cell_keys, mut cell_starts) = (Vec::new(), Vec::new());
-        for (at, w) in order.iter().enumerate() {
-            if at == 0 || order[at - 1].0 != w.0 {
-                cell_keys.push(w.0);
-                cell_starts.push(at as u32);
-            }
-        }
+        let mut cell_starts: Vec<u32> = (0..order.len())
+            .into_par_iter()
+            .filter(|&at| at == 0 || order[at - 1].0 != order[at].0)
+            .map(|at| at as u32)
+            .collect();
+        let cell_keys: Vec<u64> = cell_starts
+            .par_iter()
+            .map(|&at| order[at as usize].0)
+            .collect();
         cell_starts.push(order.len() as u32);
         let magnitude = origin
             .iter()
@@ -395,9 +425,9 @@ impl CellGrid {
             cells,
             top_level,
             slack_m: cell_m * 1e-6 + magnitude * 1e-12,
-            keys: order.iter().map(|w| w.0).collect(),
-            positions: order.iter().map(|w| points[w.1 as usize]).collect(),
-            original: order.iter().map(|w| w.1).collect(),
+            keys: order.par_iter().map(|w| w.0).collect(),
+            positions: order.par_iter().map(|w| points[w.1 as usize]).collect(),
+            original: order.par_iter().map(|w| w.1).collect(),
             cube_index: CubeIndex::new(&cell_keys),
             cell_starts,
         }
@@ -696,5 +726,72 @@ impl CellGrid {
             }
         }
         answers
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic stream of 64-bit values (splitmix64).
+    fn values(n: usize, seed: u64) -> Vec<u64> {
+        let mut s = seed;
+        (0..n)
+            .map(|_| {
+                s = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
+                let mut z = s;
+                z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+                z ^ (z >> 31)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn radix_sort_orders_pairs_as_the_comparison_sort() {
+        // Keys of 63 bits (all digits used), of 20 bits with many equal
+        // keys (the index breaks ties), all zero, and none.
+        for (n, mask) in [
+            (50_000, u64::MAX >> 1),
+            (50_000, (1 << 20) - 1),
+            (5_000, 0xff),
+            (100, 0),
+            (0, 0),
+        ] {
+            let mut pairs: Vec<(u64, u32)> = values(n, n as u64 ^ mask)
+                .into_iter()
+                .enumerate()
+                .map(|(i, v)| (v & mask, i as u32))
+                .collect();
+            let mut want = pairs.clone();
+            want.sort_unstable();
+            radix_sort(&mut pairs);
+            assert_eq!(pairs, want, "{n} keys & {mask:#x}");
+        }
+    }
+
+    #[test]
+    fn cube_index_finds_every_cube_and_no_other() {
+        // The cubes of a plane (the same low bits in every group) and of a
+        // random scatter, with tables below and above the group size.
+        for n in [3usize, 40, 300, 20_000] {
+            let side = (n as f64).sqrt().ceil() as u64;
+            let mut keys: Vec<u64> = (0..n as u64)
+                .map(|i| morton([i % side, i / side, 7]))
+                .chain(values(n, 7).into_iter().map(|v| v & ((1 << 45) - 1)))
+                .collect();
+            keys.sort_unstable();
+            keys.dedup();
+            let index = CubeIndex::new(&keys);
+            for (at, &k) in keys.iter().enumerate() {
+                assert_eq!(index.get(k), Some(at), "{n}: key {k:#x}");
+            }
+            let absent = (0..n as u64)
+                .map(|i| morton([i % side, i / side, 8]))
+                .filter(|k| keys.binary_search(k).is_err());
+            for k in absent {
+                assert_eq!(index.get(k), None, "{n}: absent key {k:#x}");
+            }
+        }
     }
 }

@@ -222,8 +222,9 @@ struct Spill {
     files: HashMap<(usize, Part), File>,
     /// The staged records of each file written to in this slab.
     staged: Vec<((usize, Part), Vec<u8>)>,
-    /// Where each file's buffer is in `staged`.
-    slots: HashMap<(usize, Part), usize>,
+    /// Where each file's buffer is in `staged`, by `2·tile + part`
+    /// (`u32::MAX`: none yet; grown to the highest tile spilled to).
+    slots: Vec<u32>,
     /// The last buffer written to of each part: consecutive points share
     /// their tile.
     last: [Option<((usize, Part), usize)>; 2],
@@ -244,11 +245,15 @@ impl Spill {
         let at = match *last {
             Some((k, at)) if k == key => at,
             _ => {
-                let n = self.staged.len();
-                let at = *self.slots.entry(key).or_insert(n);
-                if at == n {
+                let slot = 2 * tile + part as usize;
+                if slot >= self.slots.len() {
+                    self.slots.resize(slot + 1, u32::MAX);
+                }
+                if self.slots[slot] == u32::MAX {
+                    self.slots[slot] = self.staged.len() as u32;
                     self.staged.push((key, Vec::new()));
                 }
+                let at = self.slots[slot] as usize;
                 *last = Some((key, at));
                 at
             }
@@ -285,7 +290,7 @@ impl Spill {
     fn close(&mut self) -> Result<()> {
         self.flush()?;
         self.staged = Vec::new();
-        self.slots = HashMap::new();
+        self.slots = Vec::new();
         self.last = [None; 2];
         self.files.clear();
         Ok(())
@@ -356,6 +361,20 @@ fn build_window(
         edges: grid.edges(c),
         grid: CellGrid::new(&window)?,
     }))
+}
+
+/// What the parallel pass over a slab decides of one point.
+struct SlabPoint {
+    verdict: Verdict,
+    /// Laser ring (extra bytes), when the cloud has it.
+    ring: Option<f64>,
+    /// Range, metres, when the cloud has it.
+    range: Option<f32>,
+    /// Tile (grid cell) of a kept point.
+    tile: [usize; 2],
+    /// Which of the tiles around (in `Grid::around` order) take the point
+    /// in their margin, one bit each.
+    margin: u8,
 }
 
 /// What a cloud file holds that the filters read.
@@ -430,7 +449,7 @@ pub fn classify_file(
             })?,
         files: HashMap::new(),
         staged: Vec::new(),
-        slots: HashMap::new(),
+        slots: Vec::new(),
         last: [None; 2],
     };
     let mut verdicts: Vec<Verdict> = Vec::with_capacity(usize::try_from(info.points).unwrap_or(0));
@@ -442,56 +461,107 @@ pub fn classify_file(
         if d.is_empty() {
             break;
         }
-        let len = d.record_len();
-        let times: Vec<f64> = match d.gps_time() {
-            Some(t) => t.map(|t| t + lay.time_offset_s).collect(),
-            None => Vec::new(),
-        };
+        let len = d.record_len().max(1);
+        // The columns are decoded in parallel, then each point's selection
+        // and tiles; only the ghost stream and the spill run in order.
+        let (((x, y), z), ((intensity, class), times)) = rayon::join(
+            || {
+                rayon::join(
+                    || {
+                        rayon::join(
+                            || d.x().collect::<Vec<f64>>(),
+                            || d.y().collect::<Vec<f64>>(),
+                        )
+                    },
+                    || d.z().collect::<Vec<f64>>(),
+                )
+            },
+            || {
+                rayon::join(
+                    || {
+                        rayon::join(
+                            || d.intensity().collect::<Vec<u16>>(),
+                            || d.classification().collect::<Vec<u8>>(),
+                        )
+                    },
+                    || match d.gps_time() {
+                        Some(t) => t.map(|t| t + lay.time_offset_s).collect::<Vec<f64>>(),
+                        None => Vec::new(),
+                    },
+                )
+            },
+        );
+        let records = d.raw_bytes();
+        let n = [x.len(), y.len(), z.len(), intensity.len(), class.len()]
+            .into_iter()
+            .fold(records.len() / len, usize::min);
+        let position = |k: usize| [x[k], y[k], z[k]];
+        if let Some(k) = (0..n)
+            .into_par_iter()
+            .position_first(|k| position(k).iter().any(|c| !c.is_finite()))
+        {
+            return Err(Error::NonFinite {
+                path: input.to_path_buf(),
+                index: index + k as u64,
+            });
+        }
         let extra_of = |rec: &[u8], f: &Option<ExtraBytesField>| {
             f.as_ref()
                 .and_then(|f| rec.get(lay.base_len..).and_then(|e| f.decode(e)))
         };
-        for (k, ((((x, y), z), (intensity, class)), rec)) in d
-            .x()
-            .zip(d.y())
-            .zip(d.z())
-            .zip(d.intensity().zip(d.classification()))
-            .zip(d.raw_bytes().chunks_exact(len.max(1)))
-            .enumerate()
-        {
-            let p = [x, y, z];
-            if p.iter().any(|c| !c.is_finite()) {
-                return Err(Error::NonFinite {
-                    path: input.to_path_buf(),
-                    index,
-                });
-            }
-            let ring = extra_of(rec, &lay.ring);
-            let range = extra_of(rec, &lay.range).map(|r| r as f32);
-            let time_s = times.get(k).copied();
-            let v = select(
-                config,
-                &Attributes {
-                    range_m: range,
-                    intensity: Some(intensity),
-                    time_s,
-                    class: Some(class),
-                },
-            );
+        let decided: Vec<SlabPoint> = (0..n)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|k| {
+                let rec = records.get(k * len..(k + 1) * len).unwrap_or(&[]);
+                let ring = extra_of(rec, &lay.ring);
+                let range = extra_of(rec, &lay.range).map(|r| r as f32);
+                let v = select(
+                    config,
+                    &Attributes {
+                        range_m: range,
+                        intensity: Some(intensity[k]),
+                        time_s: times.get(k).copied(),
+                        class: Some(class[k]),
+                    },
+                );
+                let (mut c, mut margin) = ([0, 0], 0u8);
+                if v == Verdict::Keep && spatial {
+                    let p = position(k);
+                    c = grid.cell(&p);
+                    if margins {
+                        for (b, around) in grid.around(c).enumerate() {
+                            if grid.edges(around).holds(&p) {
+                                margin |= 1 << b;
+                            }
+                        }
+                    }
+                }
+                SlabPoint {
+                    verdict: v,
+                    ring,
+                    range,
+                    tile: c,
+                    margin,
+                }
+            })
+            .collect();
+        for (k, sp) in decided.iter().enumerate() {
+            let (v, ring, range, c, margin) = (sp.verdict, sp.ring, sp.range, sp.tile, sp.margin);
             verdicts.push(v);
             if v == Verdict::Keep {
                 if let (Some(s), Some(ring), Some(t), Some(r)) =
-                    (&mut ghost_stream, ring, time_s, range)
+                    (&mut ghost_stream, ring, times.get(k).copied(), range)
                 {
                     s.push(index, ring as u16, t, r, &mut |g| ghosts.push(g));
                 }
                 if spatial {
-                    let c = grid.cell(&p);
+                    let p = position(k);
                     spill.push(grid.id(c), Part::Own, index, &p);
-                    if margins {
-                        for n in grid.around(c) {
-                            if grid.edges(n).holds(&p) {
-                                spill.push(grid.id(n), Part::Margin, index, &p);
+                    if margin != 0 {
+                        for (b, around) in grid.around(c).enumerate() {
+                            if margin & 1 << b != 0 {
+                                spill.push(grid.id(around), Part::Margin, index, &p);
                             }
                         }
                     }

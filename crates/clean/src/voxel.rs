@@ -56,7 +56,7 @@ pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPic
                 (d[0] | d[1] << 21 | d[2] << 42, at as u32)
             })
             .collect();
-        packed.par_sort_unstable();
+        crate::cell_grid::radix_sort(&mut packed);
         packed
             .into_iter()
             .map(|(_, at)| (keys[at as usize], at as usize))
