@@ -33,27 +33,46 @@ pub struct VoxelPick {
 /// ```
 pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPick> {
     // (voxel, position in `points`), sorted: each voxel's points form a
-    // run, in input order (parallel sort; no hashing). The voxel is packed
-    // in 63 bits relative to the lowest voxel when the points span fewer
-    // than 2²¹ voxels per axis (a tile always does), else kept whole.
+    // run, in input order (radix sort; no hashing). The voxel is packed
+    // relative to the lowest voxel in as many bits per axis as the points
+    // span when that fits 63 bits (a tile always does), else kept whole.
     let keys: Vec<[i64; 3]> = points
         .par_iter()
         .map(|(_, p)| voxel_key(p, config.size_m))
         .collect();
-    let lowest = keys
-        .iter()
-        .fold([i64::MAX; 3], |m, k| [0, 1, 2].map(|a| m[a].min(k[a])));
-    let packable = points.len() <= u32::MAX as usize
-        && keys
-            .iter()
-            .all(|k| (0..3).all(|a| (k[a] as i128 - lowest[a] as i128) < (1 << 21)));
+    let (lowest, highest) = keys
+        .par_iter()
+        .fold(
+            || ([i64::MAX; 3], [i64::MIN; 3]),
+            |(lo, hi), k| {
+                (
+                    [0, 1, 2].map(|a| lo[a].min(k[a])),
+                    [0, 1, 2].map(|a| hi[a].max(k[a])),
+                )
+            },
+        )
+        .reduce(
+            || ([i64::MAX; 3], [i64::MIN; 3]),
+            |(l1, h1), (l2, h2)| {
+                (
+                    [0, 1, 2].map(|a| l1[a].min(l2[a])),
+                    [0, 1, 2].map(|a| h1[a].max(h2[a])),
+                )
+            },
+        );
+    let width = [0, 1, 2].map(|a| {
+        let span = (highest[a] as i128 - lowest[a] as i128).max(0) as u128;
+        128 - span.leading_zeros()
+    });
+    let packable = points.len() <= u32::MAX as usize && width.iter().sum::<u32>() <= 63;
     let keyed: Vec<([i64; 3], usize)> = if packable {
+        let (s1, s2) = (width[0], width[0] + width[1]);
         let mut packed: Vec<(u64, u32)> = keys
             .par_iter()
             .enumerate()
             .map(|(at, k)| {
                 let d = [0, 1, 2].map(|a| (k[a] - lowest[a]) as u64);
-                (d[0] | d[1] << 21 | d[2] << 42, at as u32)
+                (d[0] | d[1] << s1 | d[2] << s2, at as u32)
             })
             .collect();
         crate::cell_grid::radix_sort(&mut packed);
@@ -70,7 +89,7 @@ pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPic
         whole.par_sort_unstable();
         whole
     };
-    let mut picks: Vec<VoxelPick> = keyed
+    let picks: Vec<VoxelPick> = keyed
         .chunk_by(|a, b| a.0 == b.0)
         .map(|run| {
             let first = points[run[0].1].0;
@@ -108,6 +127,105 @@ pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPic
             }
         })
         .collect();
-    picks.par_sort_unstable_by_key(|p| p.index);
-    picks
+    // In index order (indices are distinct: the radix sort's order).
+    if picks.len() > u32::MAX as usize {
+        let mut picks = picks;
+        picks.par_sort_unstable_by_key(|p| p.index);
+        return picks;
+    }
+    let mut order: Vec<(u64, u32)> = picks
+        .par_iter()
+        .enumerate()
+        .map(|(at, p)| (p.index, at as u32))
+        .collect();
+    crate::cell_grid::radix_sort(&mut order);
+    order
+        .into_par_iter()
+        .map(|(_, at)| picks[at as usize])
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeMap;
+
+    use super::*;
+
+    /// One pick per voxel the plain way: the voxel's points gathered in a
+    /// map, in input order.
+    fn naive(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPick> {
+        let mut voxels: BTreeMap<[i64; 3], Vec<(u64, [f64; 3])>> = BTreeMap::new();
+        for &(i, p) in points {
+            voxels
+                .entry(voxel_key(&p, config.size_m))
+                .or_default()
+                .push((i, p));
+        }
+        let mut picks: Vec<VoxelPick> = voxels
+            .values()
+            .map(|run| {
+                let mut sum = [0.0; 3];
+                for (_, p) in run {
+                    for a in 0..3 {
+                        sum[a] += p[a];
+                    }
+                }
+                let c = sum.map(|s| s / run.len() as f64);
+                match config.mode {
+                    VoxelMode::First => VoxelPick {
+                        index: run[0].0,
+                        centroid: None,
+                    },
+                    VoxelMode::Centroid => VoxelPick {
+                        index: run[0].0,
+                        centroid: Some(c),
+                    },
+                    VoxelMode::Nearest => {
+                        let mut best = (run[0].0, f64::INFINITY);
+                        for &(i, p) in run {
+                            let d = (0..3).map(|a| (p[a] - c[a]).powi(2)).sum::<f64>();
+                            if d < best.1 {
+                                best = (i, d);
+                            }
+                        }
+                        VoxelPick {
+                            index: best.0,
+                            centroid: None,
+                        }
+                    }
+                }
+            })
+            .collect();
+        picks.sort_by_key(|p| p.index);
+        picks
+    }
+
+    #[test]
+    fn decimate_equals_the_plain_voxel_map() {
+        // Points on both sides of zero, a flat axis (one voxel thick), and
+        // an axis spanning more than 2²¹ voxels (packed wider than the others).
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for (span, size_m) in [([6.0, 4.0, 0.0], 0.25), ([3.0e6, 2.0, 1.0], 0.5)] {
+            let points: Vec<(u64, [f64; 3])> = (0..20_000u64)
+                .map(|i| {
+                    let p = [0, 1, 2].map(|a: usize| (next() - 0.5) * span[a]);
+                    (3 * i + 1, p)
+                })
+                .collect();
+            for mode in [VoxelMode::First, VoxelMode::Centroid, VoxelMode::Nearest] {
+                let config = VoxelConfig { size_m, mode };
+                assert_eq!(
+                    decimate(&points, config),
+                    naive(&points, config),
+                    "{mode:?}, span {span:?}"
+                );
+            }
+        }
+    }
 }
