@@ -320,13 +320,16 @@ impl Spill {
         keep: impl Fn(u64) -> bool + Sync,
     ) -> Result<Vec<(u64, [f64; 3])>> {
         let bytes = self.read(tile, part)?;
-        Ok(bytes
-            .par_chunks_exact(RECORD)
-            .with_min_len(4096)
-            .map(decode)
-            .filter(|(i, _)| keep(*i))
-            .collect())
+        Ok(records(&bytes).filter(|(i, _)| keep(*i)).collect())
     }
+}
+
+/// The (index, position) of spilled records, in order, decoded in parallel.
+fn records(bytes: &[u8]) -> impl IndexedParallelIterator<Item = (u64, [f64; 3])> + '_ {
+    bytes
+        .par_chunks_exact(RECORD)
+        .with_min_len(4096)
+        .map(decode)
 }
 
 /// One tile's window: the grid of its points (the tile's own first, then
@@ -346,16 +349,16 @@ fn build_window(
     in_set: &(dyn Fn(u64) -> bool + Sync),
 ) -> Result<Option<Window>> {
     let tile = grid.id(c);
-    let own = spill.points(tile, Part::Own, in_set)?;
-    if own.is_empty() {
+    let own = spill.read(tile, Part::Own)?;
+    let (core_index, mut window): (Vec<u64>, Vec<[f64; 3]>) =
+        records(&own).filter(|(i, _)| in_set(*i)).unzip();
+    drop(own);
+    if core_index.is_empty() {
         return Ok(None);
     }
-    let margin = spill.points(tile, Part::Margin, in_set)?;
-    let mut window: Vec<[f64; 3]> = Vec::with_capacity(own.len() + margin.len());
-    window.par_extend(own.par_iter().map(|(_, p)| *p));
-    window.par_extend(margin.par_iter().map(|(_, p)| *p));
+    let margin = spill.read(tile, Part::Margin)?;
+    window.par_extend(records(&margin).filter(|(i, _)| in_set(*i)).map(|(_, p)| p));
     drop(margin);
-    let core_index = own.into_par_iter().map(|(i, _)| i).collect();
     Ok(Some(Window {
         core_index,
         edges: grid.edges(c),

@@ -20,6 +20,49 @@ pub struct VoxelPick {
     pub centroid: Option<[f64; 3]>,
 }
 
+/// The pick of one voxel whose `len` points are `points[at(0..len)]`, in
+/// input order.
+fn pick(
+    points: &[(u64, [f64; 3])],
+    config: VoxelConfig,
+    len: usize,
+    at: impl Fn(usize) -> usize,
+) -> VoxelPick {
+    let first = points[at(0)].0;
+    if config.mode == VoxelMode::First {
+        return VoxelPick {
+            index: first,
+            centroid: None,
+        };
+    }
+    let mut sum = [0.0; 3];
+    for j in 0..len {
+        for a in 0..3 {
+            sum[a] += points[at(j)].1[a];
+        }
+    }
+    let centroid = sum.map(|s| s / len as f64);
+    if config.mode == VoxelMode::Centroid {
+        return VoxelPick {
+            index: first,
+            centroid: Some(centroid),
+        };
+    }
+    // The point nearest the centroid, the first of equals.
+    let mut best = (first, f64::INFINITY);
+    for j in 0..len {
+        let (index, p) = points[at(j)];
+        let d = (0..3).map(|a| (p[a] - centroid[a]).powi(2)).sum::<f64>();
+        if d < best.1 {
+            best = (index, d);
+        }
+    }
+    VoxelPick {
+        index: best.0,
+        centroid: None,
+    }
+}
+
 /// Picks one point per voxel among `points` (index, position), which must
 /// come in increasing index order; every other point is decimated.
 ///
@@ -65,7 +108,8 @@ pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPic
         128 - span.leading_zeros()
     });
     let packable = points.len() <= u32::MAX as usize && width.iter().sum::<u32>() <= 63;
-    let keyed: Vec<([i64; 3], usize)> = if packable {
+    // One pick per run of equal voxels, the runs in parallel.
+    let picks: Vec<VoxelPick> = if packable {
         let (s1, s2) = (width[0], width[0] + width[1]);
         let mut packed: Vec<(u64, u32)> = keys
             .par_iter()
@@ -75,10 +119,11 @@ pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPic
                 (d[0] | d[1] << s1 | d[2] << s2, at as u32)
             })
             .collect();
+        drop(keys);
         crate::cell_grid::radix_sort(&mut packed);
         packed
-            .into_iter()
-            .map(|(_, at)| (keys[at as usize], at as usize))
+            .par_chunk_by(|a, b| a.0 == b.0)
+            .map(|run| pick(points, config, run.len(), |j| run[j].1 as usize))
             .collect()
     } else {
         let mut whole: Vec<([i64; 3], usize)> = keys
@@ -88,45 +133,10 @@ pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPic
             .collect();
         whole.par_sort_unstable();
         whole
+            .par_chunk_by(|a, b| a.0 == b.0)
+            .map(|run| pick(points, config, run.len(), |j| run[j].1))
+            .collect()
     };
-    let picks: Vec<VoxelPick> = keyed
-        .chunk_by(|a, b| a.0 == b.0)
-        .map(|run| {
-            let first = points[run[0].1].0;
-            if config.mode == VoxelMode::First {
-                return VoxelPick {
-                    index: first,
-                    centroid: None,
-                };
-            }
-            let mut sum = [0.0; 3];
-            for &(_, at) in run {
-                for a in 0..3 {
-                    sum[a] += points[at].1[a];
-                }
-            }
-            let centroid = sum.map(|s| s / run.len() as f64);
-            if config.mode == VoxelMode::Centroid {
-                return VoxelPick {
-                    index: first,
-                    centroid: Some(centroid),
-                };
-            }
-            // The point nearest the centroid, the first of equals.
-            let mut best = (first, f64::INFINITY);
-            for &(_, at) in run {
-                let (index, p) = points[at];
-                let d = (0..3).map(|a| (p[a] - centroid[a]).powi(2)).sum::<f64>();
-                if d < best.1 {
-                    best = (index, d);
-                }
-            }
-            VoxelPick {
-                index: best.0,
-                centroid: None,
-            }
-        })
-        .collect();
     // In index order (indices are distinct: the radix sort's order).
     if picks.len() > u32::MAX as usize {
         let mut picks = picks;
