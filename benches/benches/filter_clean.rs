@@ -1,7 +1,7 @@
 //! Points filtered per second by `clean::classify_file`, the tile-by-tile
 //! path with bounded memory: a 10 M point LAS cloud (a street: ground, two
 //! walls, with jitter and 0.1 % floating outliers) read, spilled to tiles,
-//! statistical outliers (k = 8, 3 σ) answered on each tile's k-d tree in
+//! statistical outliers (k = 8, 3 σ) answered on each tile's sorted-cell grid in
 //! parallel, and voxel decimation (5 cm, first); and the same with the
 //! ghost filter alone (the streaming per-ring window).
 //!
