@@ -7,7 +7,9 @@
 //!    their tile (a square of the x/y grid) in a temporary folder beside
 //!    the output, and, for the neighbour filters, to the margin file of
 //!    each of the 8 tiles around whose window holds them. Records are
-//!    staged per slab and appended in bulk.
+//!    staged per slab and appended in bulk; the columns, selection and
+//!    tiles of a slab are decided in parallel while the ordered pass (ghost
+//!    stream, spill) runs over the previous slab.
 //! 2. **Neighbours**: each tile's own file and its margin file (the points
 //!    of its 8 neighbours within the margin) make one window; k-NN mean
 //!    distances and radius counts of the tile's own points are answered
@@ -25,8 +27,8 @@
 //!    `--classify` the noise, re-classed) written in their original order.
 //!
 //! Memory: two windows and their grids (the one answered, the next one
-//! built; about 100 bytes per window point at the peak of a build), one
-//! slab's staged records (32 bytes per point, more for the margins), plus
+//! built; about 100 bytes per window point at the peak of a build), two
+//! slabs (about 80 bytes per point each, with the staged records), plus
 //! 1 byte per point of the cloud (verdict), 4 more with the statistical
 //! filter (mean distance), and one entry per voxel in centroid mode. Disk:
 //! 32 bytes per spilled point, plus the margins' copies.
@@ -366,6 +368,16 @@ fn build_window(
     }))
 }
 
+/// One slab decoded: positions (metres), times (s) and what was decided
+/// of each point.
+struct Slab {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    times: Vec<f64>,
+    decided: Vec<SlabPoint>,
+}
+
 /// What the parallel pass over a slab decides of one point.
 struct SlabPoint {
     verdict: Verdict,
@@ -459,10 +471,12 @@ pub fn classify_file(
     let mut ghost_stream = config.ghosts.map(GhostStream::new);
     let mut ghosts: Vec<u64> = Vec::new();
     let mut index = 0u64;
-    loop {
+    // Reading and decoding a slab (in the pool) overlap the ordered pass
+    // over the previous one (ghost stream, spill) on a thread of its own.
+    let read_slab = |reader: &mut CloudReader, base: u64| -> Result<Option<Slab>> {
         let d = reader.read_slab(SLAB_POINTS)?;
         if d.is_empty() {
-            break;
+            return Ok(None);
         }
         let len = d.record_len().max(1);
         // The columns are decoded in parallel, then each point's selection
@@ -505,7 +519,7 @@ pub fn classify_file(
         {
             return Err(Error::NonFinite {
                 path: input.to_path_buf(),
-                index: index + k as u64,
+                index: base + k as u64,
             });
         }
         let extra_of = |rec: &[u8], f: &Option<ExtraBytesField>| {
@@ -549,34 +563,65 @@ pub fn classify_file(
                 }
             })
             .collect();
-        for (k, sp) in decided.iter().enumerate() {
-            let (v, ring, range, c, margin) = (sp.verdict, sp.ring, sp.range, sp.tile, sp.margin);
-            verdicts.push(v);
-            if v == Verdict::Keep {
-                if let (Some(s), Some(ring), Some(t), Some(r)) =
-                    (&mut ghost_stream, ring, times.get(k).copied(), range)
-                {
-                    s.push(index, ring as u16, t, r, &mut |g| ghosts.push(g));
-                }
-                if spatial {
-                    let p = position(k);
-                    spill.push(grid.id(c), Part::Own, index, &p);
-                    if margin != 0 {
-                        for (b, around) in grid.around(c).enumerate() {
-                            if margin & 1 << b != 0 {
-                                spill.push(grid.id(around), Part::Margin, index, &p);
+        Ok(Some(Slab {
+            x,
+            y,
+            z,
+            times,
+            decided,
+        }))
+    };
+    let mut next = read_slab(&mut reader, 0)?;
+    while let Some(slab) = next.take() {
+        let base = index + slab.decided.len() as u64;
+        let (ordered, read) = std::thread::scope(|scope| {
+            let pass = scope.spawn(|| -> Result<()> {
+                let Slab {
+                    x,
+                    y,
+                    z,
+                    times,
+                    decided,
+                } = slab;
+                let position = |k: usize| [x[k], y[k], z[k]];
+                for (k, sp) in decided.iter().enumerate() {
+                    let (v, ring, range, c, margin) =
+                        (sp.verdict, sp.ring, sp.range, sp.tile, sp.margin);
+                    verdicts.push(v);
+                    if v == Verdict::Keep {
+                        if let (Some(s), Some(ring), Some(t), Some(r)) =
+                            (&mut ghost_stream, ring, times.get(k).copied(), range)
+                        {
+                            s.push(index, ring as u16, t, r, &mut |g| ghosts.push(g));
+                        }
+                        if spatial {
+                            let p = position(k);
+                            spill.push(grid.id(c), Part::Own, index, &p);
+                            if margin != 0 {
+                                for (b, around) in grid.around(c).enumerate() {
+                                    if margin & 1 << b != 0 {
+                                        spill.push(grid.id(around), Part::Margin, index, &p);
+                                    }
+                                }
                             }
                         }
                     }
+                    index += 1;
                 }
-            }
-            index += 1;
+                for g in ghosts.drain(..) {
+                    verdicts[g as usize] = Verdict::Ghost;
+                }
+                spill.flush()
+            });
+            let read = read_slab(&mut reader, base);
+            (pass.join(), read)
+        });
+        match ordered {
+            Ok(done) => done?,
+            Err(panic) => std::panic::resume_unwind(panic),
         }
-        for g in ghosts.drain(..) {
-            verdicts[g as usize] = Verdict::Ghost;
-        }
-        spill.flush()?;
         progress(Stage::Read, index);
+        next = read?;
     }
     let mut summary = FilterSummary {
         points_in: index,

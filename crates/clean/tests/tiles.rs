@@ -35,6 +35,10 @@ struct Synthetic {
 /// A 40 m × 30 m ground with jitter, sampled along 16 "rings" in time
 /// order, and every 997th point lifted 4 m (an outlier).
 fn synthetic() -> Synthetic {
+    synthetic_of(60_000)
+}
+
+fn synthetic_of(n: usize) -> Synthetic {
     let mut rng = Lcg(7);
     let mut s = Synthetic {
         xyz: vec![],
@@ -46,7 +50,6 @@ fn synthetic() -> Synthetic {
         outliers: vec![],
         ghosts: vec![],
     };
-    let n = 60_000;
     for i in 0..n {
         let x = rng.next() * 40.0 - 5.0;
         let y = rng.next() * 30.0 - 7.0;
@@ -101,8 +104,12 @@ fn write_las(path: &Path, s: &Synthetic) {
 /// The columns as the file stores them (coordinates rounded to 1 mm, time
 /// through adjusted GPS time): what the file filter sees.
 fn stored(path: &Path) -> Synthetic {
+    stored_of(path, synthetic())
+}
+
+/// [`stored`] of a cloud written from `s`.
+fn stored_of(path: &Path, mut s: Synthetic) -> Synthetic {
     let mut r = las::Reader::from_path(path).unwrap();
-    let mut s = synthetic();
     s.xyz.clear();
     s.time_s.clear();
     for p in r.read_all().unwrap().points() {
@@ -185,6 +192,41 @@ fn tiled_file_filter_equals_the_untiled_answer() {
         assert!(untiled.summary.decimated > 10_000);
         assert!(untiled.summary.intensity > 10_000);
     }
+}
+
+/// More points than one slab: the ordered pass (ghost stream, spill) over
+/// one slab runs while the next is decoded, and gives the untiled answer.
+#[test]
+fn slabs_decoded_ahead_give_the_untiled_answer() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in.las");
+    let n = clean::file::SLAB_POINTS * 2 + 1234;
+    let written = synthetic_of(n);
+    write_las(&input, &written);
+    let s = stored_of(&input, written);
+    let config = FilterConfig {
+        ghosts: Some(GhostConfig::default()),
+        statistical: Some(StatisticalConfig { k: 8, n_sigma: 3.0 }),
+        voxel: Some(VoxelConfig {
+            size_m: 0.25,
+            mode: VoxelMode::Centroid,
+        }),
+        action: NoiseAction::Remove,
+        ..FilterConfig::default()
+    };
+    let untiled = filter_points(&columns(&s), &config).unwrap();
+    let tiles = TileOptions {
+        tile_m: Some(4.5),
+        margin_m: 4.5,
+    };
+    let tiled = classify_file(&input, &config, &tiles, &|_, _| {}).unwrap();
+    assert_eq!(tiled.verdicts.len(), n);
+    assert!(tiled.verdicts == untiled.verdicts, "verdicts differ");
+    assert_eq!(tiled.centroids, untiled.centroids);
+    let mut a = tiled.summary;
+    a.tiles = 1;
+    assert_eq!(a, untiled.summary);
+    assert!(untiled.summary.ghosts > 0 && untiled.summary.statistical > 0);
 }
 
 #[test]
