@@ -165,6 +165,35 @@ impl Grid {
             .filter(move |&n| n != c)
     }
 
+    /// Per axis and tile column (row): the open interval of coordinates
+    /// that no window of the tiles before or after reaches (their window
+    /// edges facing the tile), so that a point of the tile strictly inside
+    /// on both axes is in no other tile's margin.
+    fn margin_free(&self) -> [Vec<(f64, f64)>; 2] {
+        [0, 1].map(|a| {
+            (0..self.n[a])
+                .map(|c| {
+                    let at = |c: usize| {
+                        let mut t = [0, 0];
+                        t[a] = c;
+                        self.edges(t)
+                    };
+                    let lo = if c > 0 {
+                        at(c - 1).max[a]
+                    } else {
+                        f64::NEG_INFINITY
+                    };
+                    let hi = if c + 1 < self.n[a] {
+                        at(c + 1).min[a]
+                    } else {
+                        f64::INFINITY
+                    };
+                    (lo, hi)
+                })
+                .collect()
+        })
+    }
+
     /// The window of a tile: its box widened by the margin, unbounded on
     /// the sides where the grid ends.
     fn edges(&self, c: [usize; 2]) -> WindowEdges {
@@ -473,6 +502,7 @@ pub fn classify_file(
     let mut index = 0u64;
     // Reading and decoding a slab (in the pool) overlap the ordered pass
     // over the previous one (ghost stream, spill) on a thread of its own.
+    let clear = grid.margin_free();
     let read_slab = |reader: &mut CloudReader, base: u64| -> Result<Option<Slab>> {
         let d = reader.read_slab(SLAB_POINTS)?;
         if d.is_empty() {
@@ -546,7 +576,11 @@ pub fn classify_file(
                 if v == Verdict::Keep && spatial {
                     let p = position(k);
                     c = grid.cell(&p);
-                    if margins {
+                    let inside = |a: usize| {
+                        let (lo, hi) = clear[a][c[a]];
+                        p[a] > lo && p[a] < hi
+                    };
+                    if margins && !(inside(0) && inside(1)) {
                         for (b, around) in grid.around(c).enumerate() {
                             if grid.edges(around).holds(&p) {
                                 margin |= 1 << b;

@@ -215,11 +215,15 @@ fn slabs_decoded_ahead_give_the_untiled_answer() {
         ..FilterConfig::default()
     };
     let untiled = filter_points(&columns(&s), &config).unwrap();
+    // A margin narrower than the tiles: most points lie in no other
+    // tile's window.
     let tiles = TileOptions {
-        tile_m: Some(4.5),
+        tile_m: Some(12.0),
         margin_m: 4.5,
     };
     let tiled = classify_file(&input, &config, &tiles, &|_, _| {}).unwrap();
+    assert!(tiled.summary.tiles >= 4, "{} tiles", tiled.summary.tiles);
+    assert_eq!(tiled.summary.statistical_unproven, 0);
     assert_eq!(tiled.verdicts.len(), n);
     assert!(tiled.verdicts == untiled.verdicts, "verdicts differ");
     assert_eq!(tiled.centroids, untiled.centroids);
