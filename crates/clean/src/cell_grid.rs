@@ -6,8 +6,12 @@
 //! A k-nearest query looks at the 3 × 3 × 3 cubes around the query's own
 //! and is answered there when its k-th distance is shorter than the
 //! distance to the faces of that block (proven: no point outside is
-//! nearer); otherwise (sparse points, outliers) a best-first descent of the
-//! octree answers it. Distances are squared Euclidean in f64 on the
+//! nearer); otherwise at the 3 × 3 × 3 block of double cubes (octree level
+//! 1), with the same proof; otherwise (sparse points, outliers) a
+//! best-first descent of the octree answers it. The cube size follows the
+//! window's density (about eight points per occupied cube), so the first
+//! block answers nearly every query of a LiDAR cloud. All queries of one
+//! cube share its block; cubes are answered in parallel (rayon). Distances are squared Euclidean in f64 on the
 //! coordinates as given, `dx·dx + dy·dy + dz·dz`, so a query's answer is the
 //! same bit for bit whatever window it is asked in.
 
@@ -85,17 +89,21 @@ impl BlockNode {
 /// stands for "none yet".
 struct Nearest {
     d2: Vec<f64>,
+    /// How many of `d2` are distances found (the rest are ∞).
+    filled: usize,
 }
 
 impl Nearest {
     fn new(k: usize) -> Nearest {
         Nearest {
             d2: vec![f64::INFINITY; k],
+            filled: 0,
         }
     }
 
     fn reset(&mut self) {
         self.d2.fill(f64::INFINITY);
+        self.filled = 0;
     }
 
     /// The bound a candidate must beat: the k-th distance so far, m².
@@ -110,8 +118,7 @@ impl Nearest {
 
     /// The distances found, ascending, m².
     fn found(&self) -> &[f64] {
-        let n = self.d2.partition_point(|d| d.is_finite());
-        &self.d2[..n]
+        &self.d2[..self.filled]
     }
 
     /// Whether no point beyond `clearance` (metres) of the query can
@@ -124,12 +131,15 @@ impl Nearest {
         }
     }
 
+    #[inline]
     fn offer(&mut self, d2: f64) {
         if d2 >= self.bound() {
             return;
         }
-        // Insertion from the end: k is small.
-        let mut at = self.d2.len() - 1;
+        // Insertion from the first free slot (the last when full): k is
+        // small.
+        let mut at = self.filled.min(self.d2.len() - 1);
+        self.filled = (self.filled + 1).min(self.d2.len());
         while at > 0 && self.d2[at - 1] > d2 {
             self.d2[at] = self.d2[at - 1];
             at -= 1;
@@ -138,13 +148,77 @@ impl Nearest {
     }
 }
 
+/// The points of one block in columns, for the brute-force scan of each
+/// query of its centre cube (a loop the compiler vectorises).
+#[derive(Debug, Default)]
+struct Candidates {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    /// Squared distances to the current query, m².
+    d2: Vec<f64>,
+    /// Those within the bound of the current query, m².
+    within: Vec<f64>,
+}
+
+impl Candidates {
+    /// Gathers the points of `nodes`, in order.
+    fn gather(&mut self, positions: &[[f64; 3]], nodes: &[BlockNode]) {
+        self.x.clear();
+        self.y.clear();
+        self.z.clear();
+        for node in nodes {
+            for p in &positions[node.points.clone()] {
+                self.x.push(p[0]);
+                self.y.push(p[1]);
+                self.z.push(p[2]);
+            }
+        }
+        self.d2.resize(self.x.len(), 0.0);
+        self.within.resize(self.x.len(), 0.0);
+    }
+
+    /// Offers every candidate but number `skip` (the query itself) whose
+    /// squared distance is at most `bound2` (m²) to `nearest`: the squared
+    /// distances `dx·dx + dy·dy + dz·dz`, as [`squared_distance`] computes
+    /// them. The k nearest within the bound are those of all candidates
+    /// when k of them lie within it.
+    fn offer_within(&mut self, q: &[f64; 3], skip: usize, bound2: f64, nearest: &mut Nearest) {
+        let n = self.x.len();
+        let (x, y, z, d2) = (&self.x[..n], &self.y[..n], &self.z[..n], &mut self.d2[..n]);
+        for i in 0..n {
+            let (dx, dy, dz) = (q[0] - x[i], q[1] - y[i], q[2] - z[i]);
+            d2[i] = dx * dx + dy * dy + dz * dz;
+        }
+        if let Some(own) = d2.get_mut(skip) {
+            *own = f64::INFINITY;
+        }
+        // Branch-free compaction: most candidates lie beyond the bound.
+        let within = &mut self.within[..n];
+        // After i candidates m ≤ i: the write is in bounds.
+        let mut m = 0;
+        for &d in d2.iter() {
+            within[m] = d;
+            m += usize::from(d <= bound2);
+        }
+        for &d in &within[..m] {
+            nearest.offer(d);
+        }
+    }
+}
+
 /// Open-addressing table from an occupied cube's Morton key to its index
-/// in the table of occupied cubes.
+/// in the table of occupied cubes. The cubes of one group of 4 × 4 × 4
+/// (a key's low 6 bits) hash to one run of 64 slots, so that the 27
+/// lookups of a block, and the blocks of the next cubes in key order, fall
+/// in a few cache lines.
 #[derive(Debug, Clone)]
 struct CubeIndex {
     /// (key, index); `EMPTY` keys are free slots.
     slots: Vec<(u64, u32)>,
     shift: u32,
+    /// Low key bits kept as the slot's low bits (0 for small tables).
+    group_bits: u32,
 }
 
 impl CubeIndex {
@@ -156,9 +230,11 @@ impl CubeIndex {
             .next_power_of_two()
             .trailing_zeros()
             .max(1);
+        let group_bits = if bits > 7 { 6 } else { 0 };
         let mut index = CubeIndex {
             slots: vec![(Self::EMPTY, 0); 1 << bits],
-            shift: 64 - bits,
+            shift: 64 - (bits - group_bits),
+            group_bits,
         };
         let mask = index.slots.len() - 1;
         for (i, &key) in keys.iter().enumerate() {
@@ -172,7 +248,13 @@ impl CubeIndex {
     }
 
     fn slot(&self, key: u64) -> usize {
-        (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize
+        let g = self.group_bits;
+        let h = (key >> g).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        // The group's run, and a permutation of the run's slots that differs
+        // between groups (groups sharing a run would collide slot for slot:
+        // the cubes of surfaces of one orientation have the same low bits).
+        let (group, perm) = (h >> self.shift, h >> (self.shift - 6));
+        (group << g | (key ^ perm) & ((1 << g) - 1)) as usize
     }
 
     fn get(&self, key: u64) -> Option<usize> {
@@ -185,6 +267,36 @@ impl CubeIndex {
                 _ => at = (at + 1) & mask,
             }
         }
+    }
+}
+
+/// Sorts `(key, index)` pairs by key, then index, when they come in
+/// increasing index order (as `sort_unstable` of the pairs would): a least
+/// significant digit radix sort (stable passes of 11 bits) over the bits
+/// the keys use.
+pub(crate) fn radix_sort(pairs: &mut Vec<(u64, u32)>) {
+    const DIGIT: u32 = 11;
+    let used = pairs.iter().fold(0, |m, e| m | e.0);
+    let bits = 64 - used.leading_zeros();
+    let mut out = vec![(0u64, 0u32); pairs.len()];
+    let mut shift = 0;
+    while shift < bits {
+        let digit = |e: &(u64, u32)| ((e.0 >> shift) & ((1 << DIGIT) - 1)) as usize;
+        let mut starts = vec![0usize; 1 << DIGIT];
+        for e in pairs.iter() {
+            starts[digit(e)] += 1;
+        }
+        let mut sum = 0;
+        for s in starts.iter_mut() {
+            (*s, sum) = (sum, sum + *s);
+        }
+        for e in pairs.iter() {
+            let d = digit(e);
+            out[starts[d]] = *e;
+            starts[d] += 1;
+        }
+        std::mem::swap(pairs, &mut out);
+        shift += DIGIT;
     }
 }
 
@@ -253,15 +365,16 @@ impl CellGrid {
             .max(extent[1] * extent[2]);
         let n = points.len().max(1) as f64;
         let mut cell_m = (area * POINTS_PER_CELL / n).sqrt();
-        let mut grid = CellGrid::sorted(points, min, extent, cell_m);
+        let grid = CellGrid::sorted(points, min, extent, cell_m);
         // One correction when the points are not spread as a surface over
         // the box (walls in a street, a cloud along a line): rescale by the
-        // occupancy measured.
+        // occupancy measured (the first grid freed first: one grid at a time).
         let occupied = grid.cell_starts.len().saturating_sub(1).max(1) as f64;
         let per_cell = n / occupied;
         if !(POINTS_PER_CELL / 2.0..=POINTS_PER_CELL * 2.0).contains(&per_cell) {
+            drop(grid);
             cell_m *= (POINTS_PER_CELL / per_cell).sqrt();
-            grid = CellGrid::sorted(points, min, extent, cell_m);
+            return Ok(CellGrid::sorted(points, min, extent, cell_m));
         }
         Ok(grid)
     }
@@ -274,32 +387,32 @@ impl CellGrid {
             cell_m = if widest > 0.0 { widest } else { 1.0 };
         }
         cell_m = cell_m.max(widest / limit).max(f64::MIN_POSITIVE);
+        // (p − origin) / cell ≥ 0 (NaN, −0 made 0): truncation is the floor.
         let cube = |p: &[f64; 3]| {
-            [0, 1, 2]
-                .map(|a| (((p[a] - origin[a]) / cell_m).floor().max(0.0) as u64).min(limit as u64))
+            [0, 1, 2].map(|a| (((p[a] - origin[a]) / cell_m).max(0.0) as u64).min(limit as u64))
         };
         let mut order: Vec<(u64, u32)> = points
             .par_iter()
             .enumerate()
             .map(|(i, p)| (morton(cube(p)), i as u32))
             .collect();
-        order.par_sort_unstable();
-        let mut cells = [1u64; 3];
-        for p in points {
-            let c = cube(p);
-            for a in 0..3 {
-                cells[a] = cells[a].max(c[a] + 1);
-            }
-        }
+        radix_sort(&mut order);
+        let highest = points
+            .par_iter()
+            .map(cube)
+            .reduce(|| [0; 3], |a, b| [0, 1, 2].map(|i| a[i].max(b[i])));
+        let cells = highest.map(|c| c + 1);
         let widest_cells = cells[0].max(cells[1]).max(cells[2]);
         let top_level = 64 - (widest_cells - 1).leading_zeros();
-        let (mut cell_keys, mut cell_starts) = (Vec::new(), Vec::new());
-        for (at, w) in order.iter().enumerate() {
-            if at == 0 || order[at - 1].0 != w.0 {
-                cell_keys.push(w.0);
-                cell_starts.push(at as u32);
-            }
-        }
+        let mut cell_starts: Vec<u32> = (0..order.len())
+            .into_par_iter()
+            .filter(|&at| at == 0 || order[at - 1].0 != order[at].0)
+            .map(|at| at as u32)
+            .collect();
+        let cell_keys: Vec<u64> = cell_starts
+            .par_iter()
+            .map(|&at| order[at as usize].0)
+            .collect();
         cell_starts.push(order.len() as u32);
         let magnitude = origin
             .iter()
@@ -312,9 +425,9 @@ impl CellGrid {
             cells,
             top_level,
             slack_m: cell_m * 1e-6 + magnitude * 1e-12,
-            keys: order.iter().map(|w| w.0).collect(),
-            positions: order.iter().map(|w| points[w.1 as usize]).collect(),
-            original: order.iter().map(|w| w.1).collect(),
+            keys: order.par_iter().map(|w| w.0).collect(),
+            positions: order.par_iter().map(|w| points[w.1 as usize]).collect(),
+            original: order.par_iter().map(|w| w.1).collect(),
             cube_index: CubeIndex::new(&cell_keys),
             cell_starts,
         }
@@ -331,6 +444,22 @@ impl CellGrid {
             return match self.cube_index.get(prefix) {
                 Some(at) => self.cell_starts[at] as usize..self.cell_starts[at + 1] as usize,
                 None => 0..0,
+            };
+        }
+        if level == 1 {
+            // The 8 cubes of the node follow each other in key order; they
+            // lie in one group of the cube index (no search of the keys).
+            let (mut lo, mut hi) = (u32::MAX, 0);
+            for child in 0..8 {
+                if let Some(at) = self.cube_index.get(prefix << 3 | child) {
+                    lo = lo.min(self.cell_starts[at]);
+                    hi = hi.max(self.cell_starts[at + 1]);
+                }
+            }
+            return if lo < hi {
+                lo as usize..hi as usize
+            } else {
+                0..0
             };
         }
         let shift = 3 * level;
@@ -412,10 +541,11 @@ impl CellGrid {
                 }
             }
         }
-        // The centre first: it fills the k nearest soonest.
-        if let Some(at) = nodes[centre_at..].iter().position(|n| n.corner == centre) {
-            nodes.swap(centre_at, centre_at + at);
-        }
+        // The centre first: it fills the k nearest soonest; then the nodes
+        // sharing a face with it, an edge, a corner (nearer points first:
+        // fewer insertions into the k nearest).
+        let rank = |n: &BlockNode| (0..3).map(|a| n.corner[a].abs_diff(centre[a])).sum::<u64>();
+        nodes[centre_at..].sort_unstable_by_key(rank);
     }
 
     /// Squared distance from `q` to the box of the node of `level` at node
@@ -521,9 +651,10 @@ impl CellGrid {
                     Vec::with_capacity(27),
                     Vec::with_capacity(27),
                     Vec::with_capacity(27),
+                    Candidates::default(),
                 )
             },
-            |(nearest, block, wide_block, radius_block), (start, out)| {
+            |(nearest, block, wide_block, radius_block, candidates), (start, out)| {
                 if !self.original[start..start + out.len()]
                     .iter()
                     .any(|&o| (o as usize) < queries)
@@ -534,6 +665,12 @@ impl CellGrid {
                 // The cube's own block, and the radius level's block, are
                 // the same for every point of the cube (clearances differ).
                 self.block(0, cube, block);
+                // The block's points, the centre cube's first (so sorted
+                // point `start + at` is candidate `at`), gathered once for
+                // all queries of the cube.
+                if k > 0 {
+                    candidates.gather(&self.positions, block);
+                }
                 // The block of cubes twice as large, for the points whose
                 // k-th neighbour lies beyond the first (built when needed).
                 let wide = cube.map(|c| c >> 1);
@@ -550,8 +687,9 @@ impl CellGrid {
                     let q = &self.positions[j];
                     nearest.reset();
                     if k > 0 {
-                        self.scan(q, j, block, nearest);
-                        let mut proven = nearest.proven(self.clearance(0, cube, q));
+                        let clearance = self.clearance(0, cube, q);
+                        candidates.offer_within(q, at, clearance * clearance, nearest);
+                        let mut proven = nearest.proven(clearance);
                         if !proven && self.top_level >= 1 {
                             if !wide_ready {
                                 self.block(1, wide, wide_block);
@@ -588,5 +726,72 @@ impl CellGrid {
             }
         }
         answers
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic stream of 64-bit values (splitmix64).
+    fn values(n: usize, seed: u64) -> Vec<u64> {
+        let mut s = seed;
+        (0..n)
+            .map(|_| {
+                s = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
+                let mut z = s;
+                z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+                z ^ (z >> 31)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn radix_sort_orders_pairs_as_the_comparison_sort() {
+        // Keys of 63 bits (all digits used), of 20 bits with many equal
+        // keys (the index breaks ties), all zero, and none.
+        for (n, mask) in [
+            (50_000, u64::MAX >> 1),
+            (50_000, (1 << 20) - 1),
+            (5_000, 0xff),
+            (100, 0),
+            (0, 0),
+        ] {
+            let mut pairs: Vec<(u64, u32)> = values(n, n as u64 ^ mask)
+                .into_iter()
+                .enumerate()
+                .map(|(i, v)| (v & mask, i as u32))
+                .collect();
+            let mut want = pairs.clone();
+            want.sort_unstable();
+            radix_sort(&mut pairs);
+            assert_eq!(pairs, want, "{n} keys & {mask:#x}");
+        }
+    }
+
+    #[test]
+    fn cube_index_finds_every_cube_and_no_other() {
+        // The cubes of a plane (the same low bits in every group) and of a
+        // random scatter, with tables below and above the group size.
+        for n in [3usize, 40, 300, 20_000] {
+            let side = (n as f64).sqrt().ceil() as u64;
+            let mut keys: Vec<u64> = (0..n as u64)
+                .map(|i| morton([i % side, i / side, 7]))
+                .chain(values(n, 7).into_iter().map(|v| v & ((1 << 45) - 1)))
+                .collect();
+            keys.sort_unstable();
+            keys.dedup();
+            let index = CubeIndex::new(&keys);
+            for (at, &k) in keys.iter().enumerate() {
+                assert_eq!(index.get(k), Some(at), "{n}: key {k:#x}");
+            }
+            let absent = (0..n as u64)
+                .map(|i| morton([i % side, i / side, 8]))
+                .filter(|k| keys.binary_search(k).is_err());
+            for k in absent {
+                assert_eq!(index.get(k), None, "{n}: absent key {k:#x}");
+            }
+        }
     }
 }
