@@ -422,6 +422,22 @@ where
     Ok(())
 }
 
+/// The navigation part of a convert report: formats, the track's samples
+/// and fixes, untimed measurements.
+pub(crate) fn navigation_json(
+    nav: &Navigation,
+    track: &georef::trajectory::TrackStats,
+) -> serde_json::Value {
+    json!({
+        "formats": nav.formats,
+        "attitude_samples": track.attitude_samples,
+        "attitude_invalid": track.attitude_invalid,
+        "fixes_used": track.fixes_used,
+        "fixes_below_required_quality": track.fixes_below_quality,
+        "untimed_measurements": nav.untimed,
+    })
+}
+
 fn summary_json(
     args: &ConvertArgs,
     lidar: &Path,
@@ -459,14 +475,7 @@ fn summary_json(
             "points_gps_s": s.time_span_s.map(|(a, b)| json!([a, b])),
             "trajectory_gps_s": [s.trajectory_span_s.0, s.trajectory_span_s.1],
         },
-        "navigation": {
-            "formats": nav.formats,
-            "attitude_samples": s.track.attitude_samples,
-            "attitude_invalid": s.track.attitude_invalid,
-            "fixes_used": s.track.fixes_used,
-            "fixes_below_required_quality": s.track.fixes_below_quality,
-            "untimed_measurements": nav.untimed,
-        },
+        "navigation": crate::convert::navigation_json(nav, &s.track),
         "trajectory_rows": s.trajectory_rows,
         "bounds": {"min": s.cloud.min, "max": s.cloud.max},
         "container_error": s.container_error,
