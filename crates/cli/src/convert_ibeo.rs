@@ -114,7 +114,6 @@ fn summary_json(
     s: &IbeoConvertSummary,
     elapsed: f64,
 ) -> serde_json::Value {
-    let f = &s.input.framing;
     json!({
         "lidar": lidar,
         "output": args.output,
@@ -135,20 +134,8 @@ fn summary_json(
             "scans_without_host_time": s.scans_without_host_time,
         },
         "first_bad_message": s.first_bad_message.as_ref().map(|b| format!("{}: {}", b.place, b.reason)),
-        "framing": {
-            "messages": f.messages,
-            "skipped_bytes": f.skipped_bytes,
-            "rejected_headers": f.rejected_headers,
-            "truncated_tail_bytes": f.truncated_tail_bytes,
-        },
-        "tcp": s.input.tcp.map(|t| json!({
-            "segments": t.segments,
-            "streams": t.streams,
-            "bytes": t.bytes,
-            "retransmitted_segments": t.retransmitted_segments,
-            "gaps": t.gaps,
-            "gap_bytes": t.gap_bytes,
-        })),
+        "framing": crate::info::ibeo_framing_json(&s.input),
+        "tcp": crate::info::ibeo_tcp_json(&s.input),
         "time": {
             "lidar_time_from": time_source_name(s.time_source),
             "host_clock_sync": s.clocks.iter().map(crate::sync::clock_json).collect::<Vec<_>>(),

@@ -357,7 +357,6 @@ fn run_ibeo(
 }
 
 fn ibeo_summary_json(args: &DecodeArgs, s: &IbeoDecodeSummary, elapsed: f64) -> serde_json::Value {
-    let f = &s.input.framing;
     json!({
         "input": args.input,
         "output": args.output,
@@ -372,23 +371,8 @@ fn ibeo_summary_json(args: &DecodeArgs, s: &IbeoDecodeSummary, elapsed: f64) -> 
             "bad_messages": s.bad_messages,
         },
         "first_bad_message": s.first_bad_message.as_ref().map(|b| json!({"at": b.place.to_string(), "reason": b.reason})),
-        "framing": {
-            "messages": f.messages,
-            "skipped_bytes": f.skipped_bytes,
-            "rejected_headers": f.rejected_headers,
-            "truncated_tail_bytes": f.truncated_tail_bytes,
-            "previous_size_mismatches": f.previous_size_mismatches,
-        },
-        "tcp": s.input.tcp.map(|t| json!({
-            "segments": t.segments,
-            "streams": t.streams,
-            "bytes": t.bytes,
-            "retransmitted_segments": t.retransmitted_segments,
-            "duplicate_bytes": t.duplicate_bytes,
-            "out_of_order_segments": t.out_of_order_segments,
-            "gaps": t.gaps,
-            "gap_bytes": t.gap_bytes,
-        })),
+        "framing": crate::info::ibeo_framing_json(&s.input),
+        "tcp": crate::info::ibeo_tcp_json(&s.input),
         "container_error": s.input.container_error,
         "time": match s.time {
             IbeoCloudTime::Gps { leap_seconds } => json!({"kind": "gps", "leap_seconds": leap_seconds}),
