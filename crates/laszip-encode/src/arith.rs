@@ -135,9 +135,15 @@ impl BitModel {
 }
 
 /// One arithmetic-coded layer: the interval and the bytes written so far.
+///
+/// The bytes go into a zero-filled buffer at a write position (`buffer`
+/// only ever grows; `written` is the layer's length), and the buffer is
+/// grown by value: nothing takes the coder's address, so a loop that owns
+/// one (see [`ArithmeticEncoder::take`]) keeps all of it in registers.
 #[derive(Debug)]
 pub(crate) struct ArithmeticEncoder {
-    bytes: Vec<u8>,
+    buffer: Vec<u8>,
+    written: usize,
     base: u32,
     length: u32,
 }
@@ -146,7 +152,8 @@ impl ArithmeticEncoder {
     /// An empty layer.
     pub(crate) fn new() -> ArithmeticEncoder {
         ArithmeticEncoder {
-            bytes: Vec::new(),
+            buffer: Vec::new(),
+            written: 0,
             base: 0,
             length: AC_MAX_LENGTH,
         }
@@ -154,14 +161,38 @@ impl ArithmeticEncoder {
 
     /// Starts a new stream, keeping the byte buffer's allocation.
     pub(crate) fn reset(&mut self) {
-        self.bytes.clear();
+        self.written = 0;
         self.base = 0;
         self.length = AC_MAX_LENGTH;
     }
 
+    /// Moves the layer out (leaving an empty one), so that a loop over a
+    /// whole chunk holds its interval in registers; put it back after.
+    pub(crate) fn take(&mut self) -> ArithmeticEncoder {
+        std::mem::replace(self, ArithmeticEncoder::new())
+    }
+
     /// The layer's bytes (complete after [`ArithmeticEncoder::done`]).
     pub(crate) fn bytes(&self) -> &[u8] {
-        &self.bytes
+        self.buffer.get(..self.written).unwrap_or_default()
+    }
+
+    /// Appends one byte.
+    #[inline(always)]
+    fn put(&mut self, byte: u8) {
+        if self.written >= self.buffer.len() {
+            self.buffer = grown(std::mem::take(&mut self.buffer));
+        }
+        if let Some(slot) = self.buffer.get_mut(self.written) {
+            *slot = byte;
+        }
+        self.written += 1;
+    }
+
+    /// Adds the carry out of `base` into the bytes already written.
+    #[inline(always)]
+    fn carry(&mut self) {
+        propagate_carry(self.buffer.get_mut(..self.written).unwrap_or_default());
     }
 
     /// Encodes `symbol` (< the model's symbol count) and adapts the model.
@@ -190,7 +221,7 @@ impl ArithmeticEncoder {
         self.base = new_base;
         self.length = length;
         if new_base < base {
-            self.propagate_carry();
+            self.carry();
         }
         if length < AC_MIN_LENGTH {
             self.renormalise();
@@ -214,7 +245,7 @@ impl ArithmeticEncoder {
             self.base = self.base.wrapping_add(x);
             self.length -= x;
             if init_base > self.base {
-                self.propagate_carry();
+                self.carry();
             }
         }
         if self.length < AC_MIN_LENGTH {
@@ -255,7 +286,7 @@ impl ArithmeticEncoder {
         self.length >>= bits;
         self.base = self.base.wrapping_add(value.wrapping_mul(self.length));
         if init_base > self.base {
-            self.propagate_carry();
+            self.carry();
         }
         if self.length < AC_MIN_LENGTH {
             self.renormalise();
@@ -276,33 +307,20 @@ impl ArithmeticEncoder {
             false
         };
         if init_base > self.base {
-            self.propagate_carry();
+            self.carry();
         }
         self.renormalise();
-        self.bytes.extend_from_slice(&[0, 0]);
+        self.put(0);
+        self.put(0);
         if another_byte {
-            self.bytes.push(0);
-        }
-    }
-
-    /// Adds the carry out of `base` into the bytes already written.
-    #[cold]
-    #[inline(never)]
-    fn propagate_carry(&mut self) {
-        for byte in self.bytes.iter_mut().rev() {
-            if *byte == 0xFF {
-                *byte = 0;
-            } else {
-                *byte += 1;
-                return;
-            }
+            self.put(0);
         }
     }
 
     #[inline]
     fn renormalise(&mut self) {
         loop {
-            self.bytes.push((self.base >> 24) as u8);
+            self.put((self.base >> 24) as u8);
             self.base <<= 8;
             self.length <<= 8;
             if self.length >= AC_MIN_LENGTH {
@@ -310,4 +328,27 @@ impl ArithmeticEncoder {
             }
         }
     }
+}
+
+/// Adds the carry out of `base` into the bytes already written.
+#[cold]
+#[inline(never)]
+fn propagate_carry(bytes: &mut [u8]) {
+    for byte in bytes.iter_mut().rev() {
+        if *byte == 0xFF {
+            *byte = 0;
+        } else {
+            *byte += 1;
+            return;
+        }
+    }
+}
+
+/// `buffer` with twice the room (at least 4 KiB), zero-filled.
+#[cold]
+#[inline(never)]
+fn grown(mut buffer: Vec<u8>) -> Vec<u8> {
+    let len = (2 * buffer.len()).max(4096);
+    buffer.resize(len, 0);
+    buffer
 }

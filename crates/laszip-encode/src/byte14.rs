@@ -65,36 +65,47 @@ impl Byte14Encoder {
         self.last_channel = channel;
     }
 
-    /// Codes the next point's bytes in `channel`, the context POINT14
-    /// hands on.
-    #[inline]
-    pub(crate) fn encode(&mut self, bytes: &[u8], channel: usize) {
-        let channel = channel & 3;
-        let mut last_index = self.last_channel;
-        if channel != self.last_channel {
-            if self.unused[channel] {
-                for lane in &mut self.lanes {
-                    if lane.changed {
-                        lane.models[channel].reset();
-                    }
-                    lane.last[channel] = lane.last[last_index];
-                }
-                self.unused[channel] = false;
-                // Version 3 keeps coding against the previous channel's
-                // bytes when it returns to a channel already seen (LASzip's
-                // own behaviour, which the decoder mirrors).
-                last_index = channel;
-            }
-            self.last_channel = channel;
-        }
+    /// Codes the bytes of `records` (whole records of `record_len` bytes,
+    /// the extra bytes after the first [`crate::POINT14_RECORD_LEN`]), the
+    /// `i`-th in channel `channels[i]`, the context POINT14 handed on.
+    ///
+    /// Lane by lane: each byte's layer is its own stream with its own
+    /// models, so coding one lane over the whole chunk, then the next,
+    /// writes the same streams as coding point by point, with one coder's
+    /// state in registers at a time.
+    pub(crate) fn encode_lanes(&mut self, records: &[u8], record_len: usize, channels: &[u8]) {
+        let start_channel = self.last_channel;
+        let start_unused = self.unused;
         for &i in &self.active {
             let lane = &mut self.lanes[i];
-            let byte = bytes[i];
-            let last = &mut lane.last[last_index];
-            let diff = byte.wrapping_sub(*last);
-            *last = byte;
-            lane.layer
-                .encode_symbol(&mut lane.models[channel], u32::from(diff));
+            let mut last_channel = start_channel;
+            let mut unused = start_unused;
+            let mut last = lane.last;
+            let mut coder = lane.layer.take();
+            let at = crate::POINT14_RECORD_LEN + i;
+            for (record, &channel) in records.chunks_exact(record_len).zip(channels) {
+                let channel = usize::from(channel) & 3;
+                let mut last_index = last_channel;
+                if channel != last_channel {
+                    if unused[channel] {
+                        lane.models[channel].reset();
+                        last[channel] = last[last_index];
+                        unused[channel] = false;
+                        // Version 3 keeps coding against the previous
+                        // channel's bytes when it returns to a channel
+                        // already seen (LASzip's own behaviour, which the
+                        // decoder mirrors).
+                        last_index = channel;
+                    }
+                    last_channel = channel;
+                }
+                let byte = record.get(at).copied().unwrap_or(0);
+                let diff = byte.wrapping_sub(last[last_index]);
+                last[last_index] = byte;
+                coder.encode_symbol(&mut lane.models[channel], u32::from(diff));
+            }
+            lane.layer = coder;
+            lane.last = last;
         }
     }
 }

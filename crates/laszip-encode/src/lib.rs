@@ -27,7 +27,7 @@ mod point14;
 pub use error::{Error, Result};
 
 use byte14::Byte14Encoder;
-use point14::{POINT14_LEN, Point14, Point14Changes, Point14Encoder};
+use point14::{POINT14_LEN, Point14, Point14Changes, Point14Encoder, PointTraits};
 
 /// Bytes of a point format 6 record before its extra bytes.
 pub const POINT14_RECORD_LEN: usize = POINT14_LEN;
@@ -80,6 +80,10 @@ pub struct ChunkEncoder {
     /// Per record byte: the OR of its XOR with the first record's byte
     /// over the chunk (non-zero where the byte changes).
     differences: Vec<u8>,
+    /// The context POINT14 hands the extra bytes, by point after the first.
+    item_contexts: Vec<u8>,
+    /// Scratch: what the XY pass of a one-channel chunk finds per point.
+    traits: Vec<PointTraits>,
 }
 
 impl std::fmt::Debug for ChunkEncoder {
@@ -99,6 +103,8 @@ impl ChunkEncoder {
             point: Point14Encoder::new(),
             bytes: Byte14Encoder::new(extra_bytes),
             differences: vec![0; POINT14_RECORD_LEN + extra_bytes],
+            item_contexts: Vec::new(),
+            traits: Vec::new(),
         }
     }
 
@@ -142,12 +148,29 @@ impl ChunkEncoder {
                 extra_differences.get(i).is_some_and(|&d| d != 0)
             });
         let extra = self.extra_bytes > 0;
-        for record in rest.chunks_exact(record_len) {
-            let (point, extra_bytes) = split_record(record)?;
-            self.point.encode(&Point14::unpack(point));
+        self.item_contexts.clear();
+        // The scanner channel is bits 4 and 5 of byte 15.
+        let one_channel = self.differences.get(15).is_some_and(|&d| d & 0x30 == 0);
+        if one_channel {
+            self.point
+                .encode_one_channel(rest, record_len, &mut self.traits);
             if extra {
-                self.bytes.encode(extra_bytes, self.point.item_context());
+                // Every point after the first hands on context 0.
+                self.item_contexts.resize(count - 1, 0);
             }
+        } else {
+            for record in rest.chunks_exact(record_len) {
+                let (point, _) = split_record(record)?;
+                self.point.encode(&Point14::unpack(point));
+                if extra {
+                    // ≤ 3: a scanner channel.
+                    self.item_contexts.push(self.point.item_context() as u8);
+                }
+            }
+        }
+        if extra {
+            self.bytes
+                .encode_lanes(rest, record_len, &self.item_contexts);
         }
 
         let start = out.len();

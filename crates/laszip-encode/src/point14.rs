@@ -581,6 +581,267 @@ impl Point14Encoder {
     }
 }
 
+/// What the XY layer's pass finds out about a point that the later
+/// layers' contexts need.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct PointTraits {
+    /// The Z context: single return, plus the mean bit length of the X and
+    /// Y correctors (even, capped at 18).
+    z_context: u8,
+    /// Bits 0–2: return level (Z's last value index); 3–4: the return
+    /// context `cpr` (first ×2 + last); 5: GPS time changed; 6: scan angle
+    /// changed; 7: point source changed.
+    bits: u8,
+}
+
+impl PointTraits {
+    const GPS_TIME_CHANGED: u8 = 1 << 5;
+    const SCAN_ANGLE_CHANGED: u8 = 1 << 6;
+    const POINT_SOURCE_CHANGED: u8 = 1 << 7;
+
+    #[inline]
+    fn level(self) -> usize {
+        usize::from(self.bits & 7)
+    }
+
+    #[inline]
+    fn cpr(self) -> u32 {
+        u32::from((self.bits >> 3) & 3)
+    }
+
+    #[inline]
+    fn gps_time_changed(self) -> bool {
+        self.bits & Self::GPS_TIME_CHANGED != 0
+    }
+}
+
+/// The point format 6 part of each whole record of `records`.
+#[inline]
+fn point_records(records: &[u8], record_len: usize) -> impl Iterator<Item = &[u8; POINT14_LEN]> {
+    records
+        .chunks_exact(record_len)
+        .filter_map(|r| r.first_chunk::<POINT14_LEN>())
+}
+
+impl Point14Encoder {
+    /// Codes the points of `records` (whole records of `record_len` bytes,
+    /// each starting with a point format 6 record), all in the channel of
+    /// the chunk's first point: the same streams as [`Self::encode`] point
+    /// after point, written layer after layer. Every layer is a stream of
+    /// its own with models of its own, so the order across layers does not
+    /// matter; within each, one coder lives in registers for the whole
+    /// chunk. `traits` is scratch space (one entry per point).
+    pub(crate) fn encode_one_channel(
+        &mut self,
+        records: &[u8],
+        record_len: usize,
+        traits: &mut Vec<PointTraits>,
+    ) {
+        let channel = self.current & 3;
+        let first = self.last[channel];
+        let ctx = &mut *self.contexts[channel];
+        let layers = &mut self.layers;
+        traits.clear();
+
+        // Layer 1: the change mask, returns, X and Y.
+        let mut xy = layers.channel_returns_xy.take();
+        let mut last = first;
+        let mut any = PointTraits::default().bits;
+        for r in point_records(records, record_len) {
+            let point = Point14::unpack(r);
+            let lpr = last.return_context();
+            let point_source_changed = last.point_source != point.point_source;
+            let gps_time_changed = last.gps_time != point.gps_time;
+            let scan_angle_changed = last.scan_angle != point.scan_angle;
+            let last_n = last.number_of_returns();
+            let last_r = last.return_number();
+            let n = point.number_of_returns();
+            let r = point.return_number();
+            let mut changed_values = (u32::from(point_source_changed) << 5)
+                | (u32::from(gps_time_changed) << 4)
+                | (u32::from(scan_angle_changed) << 3)
+                | (u32::from(n != last_n) << 2);
+            if r != last_r {
+                changed_values |= if r == (last_r + 1) % 16 {
+                    1
+                } else if r == (last_r + 15) % 16 {
+                    2
+                } else {
+                    3
+                };
+            }
+            xy.encode_symbol(&mut ctx.changed_values[lpr & 7], changed_values);
+            if changed_values & (1 << 2) != 0 {
+                xy.encode_symbol(
+                    &mut ctx.number_of_returns[usize::from(last_n)],
+                    u32::from(n),
+                );
+            }
+            if changed_values & 3 == 3 {
+                if gps_time_changed {
+                    xy.encode_symbol(&mut ctx.return_number[usize::from(last_r)], u32::from(r));
+                } else {
+                    let diff = i32::from(r) - i32::from(last_r);
+                    let symbol = if diff > 1 { diff - 2 } else { diff + 14 };
+                    xy.encode_symbol(&mut ctx.return_number_gps_same, symbol as u32);
+                }
+            }
+            let m = usize::from(NUMBER_RETURN_MAP_6CTX[usize::from(n)][usize::from(r)]);
+            let l = NUMBER_RETURN_LEVEL_8CT[usize::from(n)][usize::from(r)] & 7;
+            let cpr = 2 * u8::from(r == 1) + u8::from(r >= n);
+            let single = u32::from(n == 1);
+            let median_index = ((m << 1) | usize::from(gps_time_changed)) & 15;
+
+            let dx = point.x.wrapping_sub(last.x);
+            ctx.dx
+                .compress(&mut xy, ctx.x_median[median_index].get(), dx, single);
+            ctx.x_median[median_index].add(dx);
+            let k = ctx.dx.k();
+            let dy = point.y.wrapping_sub(last.y);
+            let context = single + if k < 20 { k & !1 } else { 20 };
+            ctx.dy
+                .compress(&mut xy, ctx.y_median[median_index].get(), dy, context);
+            ctx.y_median[median_index].add(dy);
+            let k = (ctx.dx.k() + ctx.dy.k()) / 2;
+            let z_context = single + if k < 18 { k & !1 } else { 18 };
+
+            let bits = l
+                | (cpr << 3)
+                | (u8::from(gps_time_changed) << 5)
+                | (u8::from(scan_angle_changed) << 6)
+                | (u8::from(point_source_changed) << 7);
+            any |= bits;
+            traits.push(PointTraits {
+                z_context: z_context as u8,
+                bits,
+            });
+            last = point;
+            last.gps_time_changed = gps_time_changed;
+        }
+        layers.channel_returns_xy = xy;
+        if !traits.is_empty() {
+            // What `encode` leaves behind after a point in the same channel.
+            self.item_context = 0;
+        }
+        let last_point = last;
+        let points = || point_records(records, record_len).zip(traits.iter().copied());
+
+        // Layer 2: Z.
+        let mut coder = layers.z.take();
+        for (r, t) in points() {
+            let z = i32::from_le_bytes([r[8], r[9], r[10], r[11]]);
+            let l = t.level();
+            ctx.z
+                .compress(&mut coder, ctx.last_z[l], z, u32::from(t.z_context));
+            ctx.last_z[l] = z;
+        }
+        layers.z = coder;
+
+        // Layers 3 and 4: classification and flags, against the point before.
+        if self.changes.classification {
+            let mut coder = layers.classification.take();
+            let mut last = first.classification;
+            for (r, t) in points() {
+                let ccc = (usize::from(last & 0x1F) << 1) + usize::from(t.cpr() == 3);
+                coder.encode_symbol(&mut ctx.classification[ccc & 63], u32::from(r[16]));
+                last = r[16];
+            }
+            layers.classification = coder;
+        }
+        if self.changes.flags {
+            let mut coder = layers.flags.take();
+            let mut last = first.coded_flags();
+            for r in point_records(records, record_len) {
+                let flags = (r[15] & 0x0F) | ((r[15] >> 2) & 0x30);
+                coder.encode_symbol(&mut ctx.flags[usize::from(last) & 63], u32::from(flags));
+                last = flags;
+            }
+            layers.flags = coder;
+        }
+
+        // Layer 5: intensity, by return context and GPS time change.
+        if self.changes.intensity {
+            let mut coder = layers.intensity.take();
+            for (r, t) in points() {
+                let intensity = u16::from_le_bytes([r[12], r[13]]);
+                let cpr = t.cpr();
+                let index = ((cpr << 1) | u32::from(t.gps_time_changed())) as usize & 7;
+                ctx.intensity.compress(
+                    &mut coder,
+                    i32::from(ctx.last_intensity[index]),
+                    i32::from(intensity),
+                    cpr,
+                );
+                ctx.last_intensity[index] = intensity;
+            }
+            layers.intensity = coder;
+        }
+
+        // Layer 6: the scan angle, where it changed.
+        if any & PointTraits::SCAN_ANGLE_CHANGED != 0 {
+            self.changes.scan_angle = true;
+            let mut coder = layers.scan_angle.take();
+            let mut last = first.scan_angle;
+            for (r, t) in points() {
+                let angle = i16::from_le_bytes([r[18], r[19]]);
+                if t.bits & PointTraits::SCAN_ANGLE_CHANGED != 0 {
+                    ctx.scan_angle.compress(
+                        &mut coder,
+                        i32::from(last),
+                        i32::from(angle),
+                        u32::from(t.gps_time_changed()),
+                    );
+                }
+                last = angle;
+            }
+            layers.scan_angle = coder;
+        }
+
+        // Layer 7: user data, by the last value's quarter.
+        if self.changes.user_data {
+            let mut coder = layers.user_data.take();
+            let mut last = first.user_data;
+            for r in point_records(records, record_len) {
+                coder.encode_symbol(&mut ctx.user_data[usize::from(last / 4)], u32::from(r[17]));
+                last = r[17];
+            }
+            layers.user_data = coder;
+        }
+
+        // Layer 8: the point source ID, where it changed.
+        if any & PointTraits::POINT_SOURCE_CHANGED != 0 {
+            self.changes.point_source = true;
+            let mut coder = layers.point_source.take();
+            let mut last = first.point_source;
+            for (r, t) in points() {
+                let source = u16::from_le_bytes([r[20], r[21]]);
+                if t.bits & PointTraits::POINT_SOURCE_CHANGED != 0 {
+                    ctx.point_source
+                        .compress(&mut coder, i32::from(last), i32::from(source), 0);
+                }
+                last = source;
+            }
+            layers.point_source = coder;
+        }
+
+        // Layer 9: the GPS time, where it changed.
+        if any & PointTraits::GPS_TIME_CHANGED != 0 {
+            self.changes.gps_time = true;
+            let mut coder = layers.gps_time.take();
+            for (r, t) in points() {
+                if t.gps_time_changed() {
+                    let time = i64::from_le_bytes([
+                        r[22], r[23], r[24], r[25], r[26], r[27], r[28], r[29],
+                    ]);
+                    encode_gps_time(ctx, &mut coder, time);
+                }
+            }
+            layers.gps_time = coder;
+        }
+        self.last[channel] = last_point;
+    }
+}
+
 /// Whether `v` fits 32 bits, as the sequences' difference.
 #[inline]
 fn as_i32(v: i64) -> Option<i32> {
@@ -599,6 +860,7 @@ fn quantize(v: f32) -> i32 {
 
 /// Codes a changed GPS time (its IEEE bits as an integer) against the
 /// channel's sequences.
+#[inline(always)]
 fn encode_gps_time(ctx: &mut ChannelContext, layer: &mut ArithmeticEncoder, time: i64) {
     // At most one switch to another sequence, then the time is coded.
     loop {

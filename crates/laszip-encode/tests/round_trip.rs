@@ -466,3 +466,28 @@ fn randomized_chunks_with_a_fixed_seed() {
         );
     }
 }
+
+/// A chunk whose points all share one channel is coded layer by layer;
+/// the extra bytes' context still switches from that channel (the first
+/// point's) to 0 after the first point, as LASzip does.
+#[test]
+fn one_channel_chunks_in_every_channel_match_laz() {
+    let mut rng = Rng(0x5EED_0007);
+    for channel in 0..4u8 {
+        for extra in [0usize, 3] {
+            let mut encoder = ChunkEncoder::new(extra);
+            for time in [Time::Increasing, Time::Jumping] {
+                let mut records = scenario(&mut rng, 3_000, extra, time, 1);
+                for record in records.chunks_exact_mut(POINT14_RECORD_LEN + extra) {
+                    record[15] = (record[15] & !0x30) | (channel << 4);
+                }
+                check(
+                    &mut encoder,
+                    &records,
+                    true,
+                    &format!("all in channel {channel}, {extra} extra"),
+                );
+            }
+        }
+    }
+}
