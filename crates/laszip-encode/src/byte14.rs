@@ -26,6 +26,8 @@ pub(crate) struct Byte14Encoder {
     active: Vec<usize>,
     unused: [bool; 4],
     last_channel: usize,
+    /// Scratch: the chunk's runs of points in one channel (channel, points).
+    runs: Vec<(usize, usize)>,
 }
 
 impl Byte14Encoder {
@@ -43,6 +45,7 @@ impl Byte14Encoder {
             active: Vec::with_capacity(count),
             unused: [true; 4],
             last_channel: 0,
+            runs: Vec::new(),
         }
     }
 
@@ -74,17 +77,30 @@ impl Byte14Encoder {
     /// writes the same streams as coding point by point, with one coder's
     /// state in registers at a time.
     pub(crate) fn encode_lanes(&mut self, records: &[u8], record_len: usize, channels: &[u8]) {
+        // The runs of points in one channel: (channel, points).
+        self.runs.clear();
+        let mut rest = channels;
+        while let Some(&first) = rest.first() {
+            let channel = usize::from(first) & 3;
+            let run = rest
+                .iter()
+                .position(|&c| usize::from(c) & 3 != channel)
+                .unwrap_or(rest.len());
+            self.runs.push((channel, run));
+            rest = rest.get(run..).unwrap_or_default();
+        }
         let start_channel = self.last_channel;
         let start_unused = self.unused;
         for &i in &self.active {
             let lane = &mut self.lanes[i];
+            let mut coder = lane.layer.take();
             let mut last_channel = start_channel;
             let mut unused = start_unused;
             let mut last = lane.last;
-            let mut coder = lane.layer.take();
-            let at = crate::POINT14_RECORD_LEN + i;
-            for (record, &channel) in records.chunks_exact(record_len).zip(channels) {
-                let channel = usize::from(channel) & 3;
+            // Index of byte `i` of the next point's extra bytes.
+            let mut at = crate::POINT14_RECORD_LEN + i;
+            for &(channel, points) in &self.runs {
+                // The run's first point switches channel.
                 let mut last_index = last_channel;
                 if channel != last_channel {
                     if unused[channel] {
@@ -99,10 +115,23 @@ impl Byte14Encoder {
                     }
                     last_channel = channel;
                 }
-                let byte = record.get(at).copied().unwrap_or(0);
-                let diff = byte.wrapping_sub(last[last_index]);
-                last[last_index] = byte;
-                coder.encode_symbol(&mut lane.models[channel], u32::from(diff));
+                let end = (at + points * record_len).min(records.len());
+                let model = &mut lane.models[channel];
+                if let Some(&byte) = records.get(at) {
+                    let diff = byte.wrapping_sub(last[last_index]);
+                    last[last_index] = byte;
+                    coder.encode_symbol(model, u32::from(diff));
+                    at += record_len;
+                }
+                // The others code against the point before, in this channel.
+                let mut previous = last[channel];
+                while at < end {
+                    let byte = records[at];
+                    coder.encode_symbol(model, u32::from(byte.wrapping_sub(previous)));
+                    previous = byte;
+                    at += record_len;
+                }
+                last[channel] = previous;
             }
             lane.layer = coder;
             lane.last = last;
