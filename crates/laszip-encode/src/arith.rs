@@ -28,17 +28,29 @@ const BM_MAX_COUNT: u32 = 1 << BM_LENGTH_SHIFT;
 /// Created in its initial state (every symbol counted once); the coders
 /// [`SymbolModel::reset`] their models at the start of every chunk.
 #[derive(Debug, Clone)]
+#[repr(C)]
 pub(crate) struct SymbolModel<const N: usize> {
-    /// Cumulative distribution, scaled to `1 << DM_LENGTH_SHIFT`.
-    distribution: [u32; N],
-    /// Occurrences since the last halving.
-    counts: [u32; N],
+    // The fields every coding step touches first, then the table: a step
+    // reads one header line and (mostly) one line of entries.
+    until_update: u32,
+    last_symbol: u32,
     /// Symbols in the alphabet (≤ `N`).
     symbols: u32,
-    last_symbol: u32,
     total_count: u32,
     update_cycle: u32,
-    until_update: u32,
+    /// By symbol: its cumulative distribution (scaled to
+    /// `1 << DM_LENGTH_SHIFT`) beside its count since the last halving,
+    /// so that `distribution[s]`, `distribution[s + 1]` and `count[s]`
+    /// share a cache line.
+    entries: [SymbolEntry; N],
+}
+
+/// One symbol of a [`SymbolModel`].
+#[derive(Debug, Clone, Copy, Default)]
+#[repr(C)]
+struct SymbolEntry {
+    distribution: u32,
+    count: u32,
 }
 
 impl<const N: usize> SymbolModel<N> {
@@ -47,13 +59,12 @@ impl<const N: usize> SymbolModel<N> {
         const { assert!(N.is_power_of_two() && N <= 2048) };
         debug_assert!(symbols >= 2 && symbols as usize <= N);
         let mut model = SymbolModel {
-            distribution: [0; N],
-            counts: [0; N],
-            symbols,
+            until_update: 0,
             last_symbol: symbols - 1,
+            symbols,
             total_count: 0,
             update_cycle: 0,
-            until_update: 0,
+            entries: [SymbolEntry::default(); N],
         };
         model.reset();
         model
@@ -62,7 +73,9 @@ impl<const N: usize> SymbolModel<N> {
     /// Back to the initial state: every symbol counted once.
     pub(crate) fn reset(&mut self) {
         let symbols = self.symbols;
-        self.counts[..symbols as usize].fill(1);
+        for entry in &mut self.entries[..symbols as usize] {
+            entry.count = 1;
+        }
         self.total_count = 0;
         self.update_cycle = symbols;
         self.update();
@@ -77,16 +90,16 @@ impl<const N: usize> SymbolModel<N> {
         self.total_count += self.update_cycle;
         if self.total_count > DM_MAX_COUNT {
             self.total_count = 0;
-            for count in self.counts[..n].iter_mut() {
-                *count = (*count + 1) >> 1;
-                self.total_count += *count;
+            for entry in &mut self.entries[..n] {
+                entry.count = (entry.count + 1) >> 1;
+                self.total_count += entry.count;
             }
         }
         let scale = 0x8000_0000u32 / self.total_count;
         let mut sum = 0u32;
-        for (d, count) in self.distribution[..n].iter_mut().zip(&self.counts[..n]) {
-            *d = scale.wrapping_mul(sum) >> (31 - DM_LENGTH_SHIFT);
-            sum += *count;
+        for entry in &mut self.entries[..n] {
+            entry.distribution = scale.wrapping_mul(sum) >> (31 - DM_LENGTH_SHIFT);
+            sum += entry.count;
         }
         self.update_cycle = ((5 * self.update_cycle) >> 2).min((self.symbols + 6) << 3);
         self.until_update = self.update_cycle;
@@ -207,14 +220,14 @@ impl ArithmeticEncoder {
         let base = self.base;
         let mut length = self.length;
         let x = if symbol == model.last_symbol {
-            let x = model.distribution[s] * (length >> DM_LENGTH_SHIFT);
+            let x = model.entries[s].distribution * (length >> DM_LENGTH_SHIFT);
             length -= x;
             x
         } else {
             length >>= DM_LENGTH_SHIFT;
-            let x = model.distribution[s] * length;
+            let x = model.entries[s].distribution * length;
             // s < last_symbol < N: s + 1 is in the alphabet.
-            length = model.distribution[(s + 1) & (N - 1)] * length - x;
+            length = model.entries[(s + 1) & (N - 1)].distribution * length - x;
             x
         };
         let new_base = base.wrapping_add(x);
@@ -226,7 +239,7 @@ impl ArithmeticEncoder {
         if length < AC_MIN_LENGTH {
             self.renormalise();
         }
-        model.counts[s] += 1;
+        model.entries[s].count += 1;
         model.until_update -= 1;
         if model.until_update == 0 {
             model.update();
