@@ -19,13 +19,31 @@ pub(crate) struct IntegerCompressor<const K: usize> {
     corr_range: u32,
     corr_min: i32,
     corr_max: i32,
-    /// Model of `k`, one per context.
-    k_models: Vec<SymbolModel<K>>,
+    /// Contexts in use (≤ [`MAX_CONTEXTS`]).
+    contexts: usize,
+    /// Model of `k`, one per context (the first `contexts` used); fixed
+    /// arrays, so that a masked index needs no bounds check.
+    k_models: Box<[SymbolModel<K>; MAX_CONTEXTS]>,
     /// Model of the corrector when `k` = 0 (the corrector is 0 or 1).
     corrector_0: BitModel,
-    /// Model of the corrector for `k` = 1..=corr_bits.
-    correctors: Vec<SymbolModel<256>>,
+    /// Model of the corrector for `k` = 1..=corr_bits (at index `k - 1`).
+    correctors: Box<[SymbolModel<256>; 32]>,
 }
+
+/// `M` models made by `model`, on the heap (a fixed-size type, so that a
+/// masked index needs no bounds check, built without a stack copy).
+fn boxed_models<const N: usize, const M: usize>(
+    model: impl FnMut(usize) -> SymbolModel<N>,
+) -> Box<[SymbolModel<N>; M]> {
+    let models: Box<[SymbolModel<N>]> = (0..M).map(model).collect();
+    match models.try_into() {
+        Ok(models) => models,
+        Err(_) => unreachable!("exactly M models were collected"),
+    }
+}
+
+/// Contexts of the integer compressor with the most (LAS 1.4 Y: 22).
+const MAX_CONTEXTS: usize = 32;
 
 /// The compressor of 32-bit quantities (coordinates, GPS time).
 pub(crate) type IntegerCompressor32 = IntegerCompressor<64>;
@@ -52,13 +70,13 @@ impl<const K: usize> IntegerCompressor<K> {
             corr_range,
             corr_min,
             corr_max,
-            k_models: (0..contexts)
-                .map(|_| SymbolModel::new(corr_bits + 1))
-                .collect(),
+            contexts: (contexts as usize).min(MAX_CONTEXTS),
+            k_models: boxed_models(|_| SymbolModel::new(corr_bits + 1)),
             corrector_0: BitModel::default(),
-            correctors: (1..=corr_bits)
-                .map(|i| SymbolModel::new(1 << i.min(BITS_HIGH)))
-                .collect(),
+            // Models beyond `corr_bits` are never coded with.
+            correctors: boxed_models(|i| {
+                SymbolModel::new(1 << (i as u32 + 1).min(corr_bits).min(BITS_HIGH))
+            }),
         }
     }
 
@@ -66,8 +84,12 @@ impl<const K: usize> IntegerCompressor<K> {
     pub(crate) fn reset(&mut self) {
         self.k = 0;
         self.corrector_0 = BitModel::default();
-        self.k_models.iter_mut().for_each(SymbolModel::reset);
-        self.correctors.iter_mut().for_each(SymbolModel::reset);
+        self.k_models[..self.contexts]
+            .iter_mut()
+            .for_each(SymbolModel::reset);
+        self.correctors[..Self::BITS as usize]
+            .iter_mut()
+            .for_each(SymbolModel::reset);
     }
 
     /// Bit length of the last corrector.
@@ -102,7 +124,8 @@ impl<const K: usize> IntegerCompressor<K> {
         };
         let k = 32 - magnitude.leading_zeros();
         self.k = k;
-        encoder.encode_symbol(&mut self.k_models[context as usize], k);
+        debug_assert!((context as usize) < self.contexts);
+        encoder.encode_symbol(&mut self.k_models[context as usize & (MAX_CONTEXTS - 1)], k);
         if k == 0 {
             // c is 0 or 1.
             encoder.encode_bit(&mut self.corrector_0, c as u32);
@@ -113,7 +136,7 @@ impl<const K: usize> IntegerCompressor<K> {
             } else {
                 c.wrapping_add(((1u32 << k) - 1) as i32) as u32
             };
-            let model = &mut self.correctors[(k - 1) as usize];
+            let model = &mut self.correctors[(k - 1) as usize & 31];
             if k <= BITS_HIGH {
                 encoder.encode_symbol(model, c);
             } else {
