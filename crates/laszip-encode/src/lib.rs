@@ -84,6 +84,10 @@ pub struct ChunkEncoder {
     item_contexts: Vec<u8>,
     /// Scratch: what the XY pass of a one-channel chunk finds per point.
     traits: Vec<PointTraits>,
+    /// Scratch of [`ChunkEncoder::find_changes`]: the first record repeated,
+    /// as 64-bit words, and the OR of each word's XOR with it.
+    pattern: Vec<u64>,
+    accumulated: Vec<u64>,
 }
 
 impl std::fmt::Debug for ChunkEncoder {
@@ -105,6 +109,8 @@ impl ChunkEncoder {
             differences: vec![0; POINT14_RECORD_LEN + extra_bytes],
             item_contexts: Vec::new(),
             traits: Vec::new(),
+            pattern: Vec::new(),
+            accumulated: Vec::new(),
         }
     }
 
@@ -244,9 +250,46 @@ impl ChunkEncoder {
     /// record never differs from any channel's last value). Leaves the
     /// per-byte differences in `self.differences`.
     fn find_changes(&mut self, first: &[u8], rest: &[u8]) -> Point14Changes {
+        let record_len = first.len();
         let differences = &mut self.differences;
         differences.fill(0);
-        for record in rest.chunks_exact(first.len()) {
+        // Eight bytes at a time: the records repeat every `period` 64-bit
+        // words (lcm(8, record_len) bytes), so word `w` of each block of
+        // `period` words lines up with word `w` of the first record
+        // repeated; one OR of XORs per word, folded back to byte positions
+        // at the end.
+        let period = record_len / gcd(record_len, 8);
+        let pattern = &mut self.pattern;
+        pattern.clear();
+        pattern.extend(
+            (0..period).map(|w| {
+                u64::from_le_bytes(std::array::from_fn(|b| first[(8 * w + b) % record_len]))
+            }),
+        );
+        let accumulated = &mut self.accumulated;
+        accumulated.clear();
+        accumulated.resize(period, 0);
+        let blocks = rest.chunks_exact(8 * period);
+        let tail = blocks.remainder();
+        for block in blocks {
+            for ((acc, word), first_word) in accumulated
+                .iter_mut()
+                .zip(block.chunks_exact(8))
+                .zip(pattern.iter())
+            {
+                let word = u64::from_le_bytes(word.try_into().unwrap_or_default());
+                *acc |= word ^ first_word;
+            }
+        }
+        for (w, acc) in accumulated.iter().enumerate() {
+            for (b, byte) in acc.to_le_bytes().into_iter().enumerate() {
+                if let Some(d) = differences.get_mut((8 * w + b) % record_len) {
+                    *d |= byte;
+                }
+            }
+        }
+        // The blocks hold whole records: the tail starts at a record.
+        for record in tail.chunks_exact(record_len) {
             for ((d, a), b) in differences.iter_mut().zip(record).zip(first) {
                 *d |= a ^ b;
             }
@@ -261,6 +304,14 @@ impl ChunkEncoder {
             ..Point14Changes::default()
         }
     }
+}
+
+/// The greatest common divisor of `a` and `b`.
+fn gcd(mut a: usize, mut b: usize) -> usize {
+    while b != 0 {
+        (a, b) = (b, a % b);
+    }
+    a
 }
 
 /// The point format 6 part and the extra bytes of one whole record.
