@@ -2,8 +2,11 @@
 //! figure-eight of tests/fixtures/scenes, VLP-16 at 600 rpm, IMU 100 Hz,
 //! GNSS 10 Hz) read from its MCAP session and georeferenced to LAS and to
 //! LAZ, SLERP per point, on every core (issue 4's targets: ≥ 20 Mpts/s to
-//! LAS, ≥ 8 Mpts/s to LAZ on 2 cores). Output goes to /dev/shm when there
-//! is one, so the disk does not set the pace.
+//! LAS, ≥ 8 Mpts/s to LAZ on 2 cores). Two lengths of drive: 10 s, where
+//! the fixed costs of a run (the scan pass, opening the output, the first
+//! and last LAZ chunks compressed while the other core idles) weigh, and
+//! 60 s, nearer the steady rate a long capture sees. Output goes to
+//! /dev/shm when there is one, so the disk does not set the pace.
 //!
 //! Run: `cargo bench -p lidar-georef-benches --bench convert`
 use std::path::PathBuf;
@@ -14,7 +17,8 @@ use georef::convert::{ConvertOptions, convert};
 use georef::rig::Rig;
 
 const SCENE: &str = include_str!("../../tests/fixtures/scenes/rover_figure8.toml");
-const DURATION_S: f64 = 10.0;
+/// Drive lengths, seconds.
+const DURATIONS_S: [f64; 2] = [10.0, 60.0];
 
 fn output_dir() -> tempfile::TempDir {
     let shm = std::path::Path::new("/dev/shm");
@@ -26,9 +30,22 @@ fn output_dir() -> tempfile::TempDir {
 }
 
 fn bench_convert(c: &mut Criterion) {
+    let mut group = c.benchmark_group("convert");
+    group.sample_size(10);
+    for duration_s in DURATIONS_S {
+        bench_drive(&mut group, duration_s);
+    }
+    group.finish();
+}
+
+/// Simulates a drive of `duration_s` and times converting it to LAS and LAZ.
+fn bench_drive(
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    duration_s: f64,
+) {
     let work = tempfile::tempdir().expect("a temporary directory");
     let mut scene = simulate::Scene::from_toml_str(SCENE).expect("the scene parses");
-    scene.duration_s = DURATION_S;
+    scene.duration_s = duration_s;
     simulate::Simulation::new(scene)
         .expect("a valid scene")
         .run(work.path())
@@ -54,15 +71,20 @@ fn bench_convert(c: &mut Criterion) {
     .expect("convert")
     .cloud
     .points;
-    let mut group = c.benchmark_group("convert");
-    group.sample_size(10);
+    std::fs::remove_file(&probe).expect("the probe output");
     group.throughput(Throughput::Elements(points));
     for ext in ["las", "laz"] {
         let path = out.path().join(format!("bench.{ext}"));
-        group.bench_function(format!("figure_eight_{DURATION_S:.0}s_to_{ext}"), |b| {
+        group.bench_function(format!("figure_eight_{duration_s:.0}s_to_{ext}"), |b| {
             b.iter(|| {
-                // The scan and the navigation are part of a real run too.
-                let scan = scan_capture(&session, options.input).expect("scan");
+                // The scan and the navigation are part of a real run too:
+                // read at the same time, as `lidar-georef convert` does.
+                let (scan, navigation) = std::thread::scope(|s| {
+                    let navigation =
+                        s.spawn(|| georef::navigation::read_session(&session).expect("navigation"));
+                    let scan = scan_capture(&session, options.input).expect("scan");
+                    (scan, navigation.join().expect("the navigation thread"))
+                });
                 convert(
                     &session,
                     &scan,
@@ -77,7 +99,6 @@ fn bench_convert(c: &mut Criterion) {
             })
         });
     }
-    group.finish();
 }
 
 criterion_group!(benches, bench_convert);
