@@ -586,7 +586,15 @@ struct LazSink {
     max_in_flight: usize,
     /// Chunks written so far.
     table: ChunkTable,
+    /// Record buffers whose chunks are compressed, handed back by the last
+    /// job that read each: the writer fills them again instead of fresh
+    /// allocations (whose first touch, page by page, cost as much as
+    /// compressing a tenth of the points).
+    spare_records: Arc<Mutex<Vec<Vec<u8>>>>,
 }
+
+/// Spare record buffers kept at most (each holds about a chunk).
+const SPARE_RECORD_BUFFERS: usize = 8;
 
 /// Writes one LAS or LAZ file (LAZ when the path ends in `.laz`).
 ///
@@ -713,6 +721,7 @@ impl CloudWriter {
                 in_flight: VecDeque::new(),
                 max_in_flight: 2 * threads + 1,
                 table: ChunkTable::default(),
+                spare_records: Arc::new(Mutex::new(Vec::new())),
             })
         } else {
             None
@@ -1009,7 +1018,10 @@ impl CloudWriter {
         let chunk_bytes = laz.chunk_bytes;
         let full = self.pending.len() / chunk_bytes * chunk_bytes;
         if full > 0 {
-            let mut rest = Vec::with_capacity(chunk_bytes.max(FLUSH_BYTES));
+            let spare = laz.spare_records.lock().ok().and_then(|mut s| s.pop());
+            let mut rest =
+                spare.unwrap_or_else(|| Vec::with_capacity(chunk_bytes.max(FLUSH_BYTES)));
+            rest.clear();
             rest.extend_from_slice(&self.pending[full..]);
             self.pending.truncate(full);
             let records = Arc::new(std::mem::replace(&mut self.pending, rest));
@@ -1034,6 +1046,7 @@ impl CloudWriter {
             ChunkCoder::Own(pool) => Some(Arc::clone(pool)),
             ChunkCoder::Laz => None,
         };
+        let spare_records = Arc::clone(&laz.spare_records);
         rayon::spawn_fifo(move || {
             let compressed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
                 if let Some(pool) = pool {
@@ -1045,6 +1058,13 @@ impl CloudWriter {
                     .map_err(|e| e.to_string())
             }))
             .unwrap_or_else(|_| Err("the LAZ compressor panicked".into()));
+            // The last job reading these records hands the buffer back.
+            if let Ok(buffer) = Arc::try_unwrap(records)
+                && let Ok(mut spare) = spare_records.lock()
+                && spare.len() < SPARE_RECORD_BUFFERS
+            {
+                spare.push(buffer);
+            }
             // The writer may have been dropped after an error: nobody waits.
             let _ = sender.send(compressed);
         });
