@@ -768,10 +768,8 @@ impl CloudWriter {
                 source,
             });
         }
-        let pending_capacity = laz
-            .as_ref()
-            .map_or(FLUSH_BYTES, |l| l.chunk_bytes)
-            .max(FLUSH_BYTES);
+        // LAZ: the chunk being filled; LAS: the small slabs held back.
+        let pending_capacity = laz.as_ref().map_or(FLUSH_BYTES, |l| l.chunk_bytes);
         Ok(CloudWriter {
             file: Some(file),
             header: raw_header,
@@ -927,8 +925,7 @@ impl CloudWriter {
             stats.max[axis] = stats.max[axis].max(slab.max[axis]);
         }
         let drained = if self.laz.is_some() {
-            self.pending.extend_from_slice(&slab.bytes);
-            self.submit_full_chunks()
+            self.fill_chunks(&slab.bytes)
         } else if slab.bytes.len() >= FLUSH_BYTES / 4
             || self.pending.len() + slab.bytes.len() >= FLUSH_BYTES
         {
@@ -1009,38 +1006,42 @@ impl CloudWriter {
         written.map_err(|e| self.io_error(e))
     }
 
-    /// LAZ: hands every full chunk of the pending records to the pool, and
-    /// writes the chunks already compressed.
-    fn submit_full_chunks(&mut self) -> Result<()> {
+    /// LAZ: appends `bytes` (whole records) to the chunk being filled,
+    /// hands each chunk to the pool as it fills, and writes the chunks
+    /// already compressed. Chunk buffers are exactly one chunk and come
+    /// back from the jobs that read them, so a run touches a handful of
+    /// them, not fresh memory for every chunk.
+    fn fill_chunks(&mut self, mut bytes: &[u8]) -> Result<()> {
         let Some(laz) = self.laz.as_ref() else {
             return Ok(());
         };
-        let chunk_bytes = laz.chunk_bytes;
-        let full = self.pending.len() / chunk_bytes * chunk_bytes;
-        if full > 0 {
-            let spare = laz.spare_records.lock().ok().and_then(|mut s| s.pop());
-            let mut rest =
-                spare.unwrap_or_else(|| Vec::with_capacity(chunk_bytes.max(FLUSH_BYTES)));
-            rest.clear();
-            rest.extend_from_slice(&self.pending[full..]);
-            self.pending.truncate(full);
-            let records = Arc::new(std::mem::replace(&mut self.pending, rest));
-            for start in (0..full).step_by(chunk_bytes) {
-                self.submit(&records, start..start + chunk_bytes);
+        let chunk_bytes = laz.chunk_bytes.max(1);
+        let spare_records = Arc::clone(&laz.spare_records);
+        while !bytes.is_empty() {
+            let room = chunk_bytes.saturating_sub(self.pending.len());
+            let (now, later) = bytes.split_at(room.min(bytes.len()));
+            self.pending.extend_from_slice(now);
+            bytes = later;
+            if self.pending.len() >= chunk_bytes {
+                let spare = spare_records.lock().ok().and_then(|mut s| s.pop());
+                let mut next = spare.unwrap_or_else(|| Vec::with_capacity(chunk_bytes));
+                next.clear();
+                let records = std::mem::replace(&mut self.pending, next);
+                let len = records.len();
+                self.submit(Arc::new(records), 0..len);
             }
         }
         self.write_compressed(false)
     }
 
     /// Starts compressing `records[range]` (whole records) as one chunk.
-    fn submit(&mut self, records: &Arc<Vec<u8>>, range: Range<usize>) {
+    fn submit(&mut self, records: Arc<Vec<u8>>, range: Range<usize>) {
         let Some(laz) = self.laz.as_mut() else {
             return;
         };
         let record_len = FORMAT6_RECORD_LEN + self.extra_len;
         let count = (range.len() / record_len) as u64;
         let (sender, receiver) = mpsc::sync_channel(1);
-        let records = Arc::clone(records);
         let vlr = Arc::clone(&laz.vlr);
         let pool = match &laz.coder {
             ChunkCoder::Own(pool) => Some(Arc::clone(pool)),
@@ -1134,7 +1135,7 @@ impl CloudWriter {
             if !self.pending.is_empty() {
                 let records = Arc::new(std::mem::take(&mut self.pending));
                 let len = records.len();
-                self.submit(&records, 0..len);
+                self.submit(records, 0..len);
             }
             self.write_compressed(true)?;
             let mut table = Vec::new();
