@@ -26,16 +26,19 @@ use crate::capture_scan::CaptureScan;
 use crate::clock_sync::SyncConfig;
 use crate::error::{Error, Result};
 use crate::geodesy::{Geodetic, LocalTangentPlane, UtmZone, ZoneRule};
-use crate::las_output::{CloudOptions, CloudSummary, LasTime, PackedSlab, RecordPacker};
+use crate::las_output::{
+    CloudOptions, CloudSummary, FORMAT6_RECORD_LEN, LasTime, PackedSlab, RecordPacker,
+};
 use crate::navigation::Navigation;
-use crate::pipeline::{self, ExtraLayout, PacketClock, PointStage, StageDrops};
+use crate::pipeline::{self, BatchColumns, ExtraLayout, PacketClock, PointStage, StageDrops};
 use crate::rig::{ClockSource, LidarModel, OutputCrs, Rig};
 use crate::time_sync::{
     MappedPacketClock, StreamClock, attitude_clock, fix_clock, lidar_clock, retime_attitudes,
     retime_fixes, stamp_attitudes_on_receipt, stamp_fixes_on_receipt,
 };
 use crate::trajectory::{
-    MountedPoseSpan, NoPose, OrientationInterp, PoseTrack, PositionInterp, TrackConfig, TrackStats,
+    MountedPoseSpan, NoPose, OrientationInterp, PoseCursor, PoseTrack, PositionInterp, TrackConfig,
+    TrackStats,
 };
 use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
 use sensors::records::{AttitudeSample, PositionFix};
@@ -267,33 +270,74 @@ impl GeorefChain {
         out: &mut PackedSlab,
         drops: &mut StageDrops,
     ) {
-        packer.reserve(out, batch.len());
-        let mut cursor = track.cursor();
-        // SLERP poses come as short spans linear in time, exact at both
-        // ends and within micrometres in between (PoseCursor::linear_span):
-        // two exact poses per 100 µs instead of one per point.
-        let mut span: Option<MountedPoseSpan> = None;
-        for i in 0..batch.len() {
-            let p_lidar = Vector3::new(
-                f64::from(batch.x[i]),
-                f64::from(batch.y[i]),
-                f64::from(batch.z[i]),
-            );
-            let t = batch.time_s[i];
-            let pose = match self.orientation {
-                OrientationInterp::Slerp => match span {
-                    Some(s) if s.contains(t) => Ok(s),
-                    _ => cursor
-                        .linear_span(t, POSE_SPAN_S)
-                        .map(|s| s.mounted(self.mount.matrix(), &self.lever_arm_m))
-                        .inspect(|s| span = Some(*s)),
-                }
-                .map(|s| s.sensor_to_world(t, &p_lidar)),
-                OrientationInterp::LinearBlendOfRotatedPoints => cursor
-                    .interpolate(t, self.orientation)
-                    .map(|p| p.vehicle_to_world(&(self.mount * p_lidar + self.lever_arm_m))),
-            };
-            let enu = match pose {
+        let columns = BatchColumns::new(batch);
+        let cursor = track.cursor();
+        match self.orientation {
+            OrientationInterp::Slerp => {
+                let mut poses = SlerpSpans {
+                    cursor,
+                    span: None,
+                    chain: self,
+                };
+                self.pack(&columns, &mut poses, packer, out, drops);
+            }
+            OrientationInterp::LinearBlendOfRotatedPoints => {
+                let mut poses = BlendedPoses {
+                    cursor,
+                    chain: self,
+                };
+                self.pack(&columns, &mut poses, packer, out, drops);
+            }
+        }
+    }
+
+    /// Packs the points of `columns` at their ENU positions `world(t, p)`
+    /// (`p` in the LiDAR frame, metres) in the output frame.
+    #[inline(always)]
+    fn pack(
+        &self,
+        columns: &BatchColumns<'_>,
+        world: &mut impl SensorToWorld,
+        packer: &RecordPacker,
+        out: &mut PackedSlab,
+        drops: &mut StageDrops,
+    ) {
+        match &self.frame {
+            // The common case, with the frame's match out of the loop.
+            OutputFrame::Enu(_) => self.pack_in(
+                columns,
+                world,
+                |e| Some([e.x, e.y, e.z]),
+                packer,
+                out,
+                drops,
+            ),
+            frame => self.pack_in(
+                columns,
+                world,
+                |e| frame.from_enu(e).ok(),
+                packer,
+                out,
+                drops,
+            ),
+        }
+    }
+
+    #[inline(always)]
+    fn pack_in(
+        &self,
+        columns: &BatchColumns<'_>,
+        world: &mut impl SensorToWorld,
+        output: impl Fn(&Vector3<f64>) -> Option<[f64; 3]>,
+        packer: &RecordPacker,
+        out: &mut PackedSlab,
+        drops: &mut StageDrops,
+    ) {
+        let mut filler = packer.filler::<{ FORMAT6_RECORD_LEN + 6 }>(out, columns.len());
+        for i in 0..columns.len() {
+            let t = columns.time_s(i);
+            let p_lidar = Vector3::from(columns.sensor_xyz(i));
+            let enu = match world.world(t, &p_lidar) {
                 Ok(p) => p,
                 Err(NoPose::OutsideTrack) => {
                     drops[DROP_OUTSIDE] += 1;
@@ -308,20 +352,65 @@ impl GeorefChain {
                     continue;
                 }
             };
-            let Ok(xyz) = self.frame.from_enu(&enu) else {
+            let Some(xyz) = output(&enu) else {
                 drops[DROP_OUTSIDE] += 1;
                 continue;
             };
-            pipeline::pack_point(
-                packer,
-                batch,
-                i,
-                xyz,
-                self.point_source_id,
-                ExtraLayout::RingRange,
-                out,
-            );
+            filler.push(xyz, &columns.fields(i, self.point_source_id), |e| {
+                columns.write_ring_range(i, e)
+            });
         }
+    }
+}
+
+/// Where a point of the LiDAR frame is in ENU at its firing time.
+trait SensorToWorld {
+    /// ENU metres of `p` (LiDAR frame, metres) at GPS time `t` (seconds).
+    fn world(&mut self, t: f64, p: &Vector3<f64>) -> std::result::Result<Vector3<f64>, NoPose>;
+}
+
+/// SLERP poses as short spans linear in time, exact at both ends and
+/// within micrometres in between (PoseCursor::linear_span): two exact poses
+/// per [`POSE_SPAN_S`] instead of one per point.
+struct SlerpSpans<'a> {
+    cursor: PoseCursor<'a>,
+    span: Option<MountedPoseSpan>,
+    chain: &'a GeorefChain,
+}
+
+impl SlerpSpans<'_> {
+    /// The span from `t` on, with the mounting folded in.
+    #[inline(never)]
+    fn next_span(&mut self, t: f64) -> std::result::Result<&MountedPoseSpan, NoPose> {
+        let s = self.cursor.linear_span(t, POSE_SPAN_S)?;
+        let mounted = s.mounted(self.chain.mount.matrix(), &self.chain.lever_arm_m);
+        Ok(self.span.insert(mounted))
+    }
+}
+
+impl SensorToWorld for SlerpSpans<'_> {
+    #[inline(always)]
+    fn world(&mut self, t: f64, p: &Vector3<f64>) -> std::result::Result<Vector3<f64>, NoPose> {
+        match &self.span {
+            Some(s) if s.contains(t) => Ok(s.sensor_to_world(t, p)),
+            _ => self.next_span(t).map(|s| s.sensor_to_world(t, p)),
+        }
+    }
+}
+
+/// The seed's linear blend of rotated points, for comparison.
+struct BlendedPoses<'a> {
+    cursor: PoseCursor<'a>,
+    chain: &'a GeorefChain,
+}
+
+impl SensorToWorld for BlendedPoses<'_> {
+    #[inline(always)]
+    fn world(&mut self, t: f64, p: &Vector3<f64>) -> std::result::Result<Vector3<f64>, NoPose> {
+        let chain = self.chain;
+        self.cursor
+            .interpolate(t, chain.orientation)
+            .map(|pose| pose.vehicle_to_world(&(chain.mount * p + chain.lever_arm_m)))
     }
 }
 

@@ -450,11 +450,6 @@ impl RecordPacker {
     /// the first such point.
     #[inline(always)]
     pub fn push(&self, slab: &mut PackedSlab, xyz: [f64; 3], fields: &PointFields, extra: &[u8]) {
-        let Packing {
-            scale,
-            offset,
-            time_offset,
-        } = self.packing;
         if extra.len() != self.extra_len {
             slab.fault.get_or_insert(SlabFault::ExtraLength {
                 index: slab.len(),
@@ -462,27 +457,93 @@ impl RecordPacker {
             });
             return;
         }
-        let mut units = [0i32; 3];
-        for axis in 0..3 {
-            let v = xyz[axis] - offset[axis];
-            match scaled_to_i32(v, scale[axis], self.inverse_scale[axis]) {
-                Some(u) => units[axis] = u,
-                None => {
-                    slab.fault.get_or_insert(SlabFault::OutOfRange {
-                        index: slab.len(),
-                        axis,
-                        value: xyz[axis],
-                    });
-                    return;
-                }
+        let mut r = [0u8; FORMAT6_RECORD_LEN];
+        let units = match self.format6(xyz, fields, &mut r) {
+            Ok(units) => units,
+            Err(axis) => {
+                slab.fault.get_or_insert(SlabFault::OutOfRange {
+                    index: slab.len(),
+                    axis,
+                    value: xyz[axis],
+                });
+                return;
             }
-        }
+        };
         for axis in 0..3 {
             slab.min[axis] = slab.min[axis].min(units[axis]);
             slab.max[axis] = slab.max[axis].max(units[axis]);
         }
+        slab.by_return[usize::from(fields.return_number & 0x0F)] += 1;
+        slab.bytes.extend_from_slice(&r);
+        slab.bytes.extend_from_slice(extra);
+    }
+
+    /// A filler that packs points into `slab`, with room reserved for
+    /// `points` more, each record `R` bytes (30 + the extra bytes): one
+    /// fixed-size copy per record, header statistics kept in registers; the
+    /// records are the ones [`RecordPacker::push`] makes. When `R` is not
+    /// [`RecordPacker::record_len`] the filler packs nothing and marks the
+    /// slab faulty.
+    ///
+    /// ```
+    /// use georef::las_output::{CloudOptions, PointFields, RecordPacker};
+    /// let options = CloudOptions { extra: vec![], ..CloudOptions::default() };
+    /// let packer = RecordPacker::new(&options);
+    /// let mut slab = packer.slab(0);
+    /// let fields = PointFields {
+    ///     time_s: 1.3e9, intensity: 256, return_number: 1, number_of_returns: 1,
+    ///     classification: 0, scan_angle_deg: 0.0, user_data: 0, point_source_id: 0,
+    /// };
+    /// let mut filler = packer.filler::<30>(&mut slab, 2);
+    /// filler.push([1.0, 2.0, 3.0], &fields, |_| {});
+    /// drop(filler);
+    /// assert_eq!(slab.len(), 1);
+    /// assert_eq!(&slab.bytes()[4..8], &2000i32.to_le_bytes()); // 2 m at 1 mm
+    /// ```
+    pub fn filler<'s, const R: usize>(
+        &'s self,
+        slab: &'s mut PackedSlab,
+        points: usize,
+    ) -> SlabFiller<'s, R> {
+        let refused = R != self.record_len();
+        if refused {
+            slab.fault.get_or_insert(SlabFault::ExtraLength {
+                index: slab.len(),
+                got: R.saturating_sub(FORMAT6_RECORD_LEN),
+            });
+        } else {
+            slab.bytes.reserve(points.saturating_mul(R));
+        }
+        SlabFiller {
+            packer: self,
+            refused,
+            min: slab.min,
+            max: slab.max,
+            by_return: slab.by_return,
+            slab,
+        }
+    }
+
+    /// The 30 bytes of a point format 6 record, and its stored x y z; the
+    /// axis that does not fit an i32 otherwise.
+    #[inline(always)]
+    fn format6(
+        &self,
+        xyz: [f64; 3],
+        fields: &PointFields,
+        r: &mut [u8; FORMAT6_RECORD_LEN],
+    ) -> std::result::Result<[i32; 3], usize> {
+        let Packing {
+            scale,
+            offset,
+            time_offset,
+        } = self.packing;
+        let mut units = [0i32; 3];
+        for axis in 0..3 {
+            let v = xyz[axis] - offset[axis];
+            units[axis] = scaled_to_i32(v, scale[axis], self.inverse_scale[axis]).ok_or(axis)?;
+        }
         let returns = fields.return_number & 0x0F;
-        slab.by_return[usize::from(returns)] += 1;
         // 0.006° units, clamped to ±180°; NaN stores 0.
         // (Rounding is monotonic and the bounds are integers: clamping the
         // rounded value is clamping the quotient, then rounding.)
@@ -494,7 +555,6 @@ impl RecordPacker {
             )
             .unwrap_or(0),
         } as i16;
-        let mut r = [0u8; FORMAT6_RECORD_LEN];
         r[0..4].copy_from_slice(&units[0].to_le_bytes());
         r[4..8].copy_from_slice(&units[1].to_le_bytes());
         r[8..12].copy_from_slice(&units[2].to_le_bytes());
@@ -506,8 +566,69 @@ impl RecordPacker {
         r[18..20].copy_from_slice(&angle.to_le_bytes());
         r[20..22].copy_from_slice(&fields.point_source_id.to_le_bytes());
         r[22..30].copy_from_slice(&(fields.time_s - time_offset).to_le_bytes());
-        slab.bytes.extend_from_slice(&r);
-        slab.bytes.extend_from_slice(extra);
+        Ok(units)
+    }
+}
+
+/// Packs records of `R` bytes (30 + the extra bytes) into a [`PackedSlab`]
+/// ([`RecordPacker::filler`]); dropping it puts the header statistics into
+/// the slab.
+pub struct SlabFiller<'s, const R: usize> {
+    packer: &'s RecordPacker,
+    slab: &'s mut PackedSlab,
+    /// `R` is not the packer's record length: nothing is packed.
+    refused: bool,
+    min: [i32; 3],
+    max: [i32; 3],
+    by_return: [u64; 16],
+}
+
+impl<const R: usize> SlabFiller<'_, R> {
+    /// Packs one point as [`RecordPacker::push`] does: `xyz` in metres,
+    /// `fields`, and the extra bytes that `extra` writes into the record's
+    /// last R − 30 bytes (zeroed). A coordinate that does not fit an i32
+    /// leaves the point out and marks the slab faulty.
+    #[inline(always)]
+    pub fn push(&mut self, xyz: [f64; 3], fields: &PointFields, extra: impl FnOnce(&mut [u8])) {
+        if self.refused {
+            return;
+        }
+        let mut record = [0u8; R];
+        let (base, rest) = record.split_at_mut(FORMAT6_RECORD_LEN.min(R));
+        let Ok(base) = <&mut [u8; FORMAT6_RECORD_LEN]>::try_from(base) else {
+            return; // R < 30: refused when the filler was made
+        };
+        let units = match self.packer.format6(xyz, fields, base) {
+            Ok(units) => units,
+            Err(axis) => {
+                self.fault(axis, xyz[axis]);
+                return;
+            }
+        };
+        extra(rest);
+        self.slab.bytes.extend_from_slice(&record);
+        for axis in 0..3 {
+            self.min[axis] = self.min[axis].min(units[axis]);
+            self.max[axis] = self.max[axis].max(units[axis]);
+        }
+        self.by_return[usize::from(fields.return_number & 0x0F)] += 1;
+    }
+
+    #[cold]
+    fn fault(&mut self, axis: usize, value: f64) {
+        self.slab.fault.get_or_insert(SlabFault::OutOfRange {
+            index: self.slab.len(),
+            axis,
+            value,
+        });
+    }
+}
+
+impl<const R: usize> Drop for SlabFiller<'_, R> {
+    fn drop(&mut self) {
+        self.slab.min = self.min;
+        self.slab.max = self.max;
+        self.slab.by_return = self.by_return;
     }
 }
 
@@ -1231,13 +1352,13 @@ fn write_tail_and_header(file: &mut File, tail: &[u8], head: &[u8]) -> std::io::
 fn scaled_to_i32(v: f64, s: f64, inverse: f64) -> Option<i32> {
     const SHIFTER: f64 = 6_755_399_441_055_744.0; // 1.5 · 2⁵²
     let q = v * inverse;
-    if q.abs() < 3.0e9 {
+    // Below 2.1e9 the nearest integer is an i32 (i32::MAX ≈ 2.147e9).
+    if q.abs() < 2.1e9 {
         let shifted = q + SHIFTER;
         let nearest = shifted - SHIFTER; // exact: an integer below 2⁵¹
         let rest = q - nearest; // exact, in [−½, ½]
         if 0.5 - rest.abs() > 1.0e-5 {
-            let n = shifted.to_bits() as i64 - SHIFTER.to_bits() as i64;
-            return i32::try_from(n).ok();
+            return Some((shifted.to_bits() as i64 - SHIFTER.to_bits() as i64) as i32);
         }
     }
     round_to_i32(quotient_for_rounding(v, s, inverse))
@@ -1435,6 +1556,89 @@ mod tests {
             packer.push(&mut slab, xyz, &fields, &points.extra[i * el..i * el + el]);
         }
         slab
+    }
+
+    /// Packs `points` (6 extra bytes each) with a [`SlabFiller`], as the
+    /// `convert` stage does.
+    fn fill_columns(packer: &RecordPacker, points: &CloudPoints) -> PackedSlab {
+        let mut slab = packer.slab(0);
+        let mut filler = packer.filler::<{ FORMAT6_RECORD_LEN + 6 }>(&mut slab, points.len() / 2);
+        for i in 0..points.len() {
+            let fields = PointFields {
+                time_s: points.time_s[i],
+                intensity: points.intensity[i],
+                return_number: points.return_number[i],
+                number_of_returns: points.number_of_returns[i],
+                classification: points.classification[i],
+                scan_angle_deg: points.scan_angle_deg[i],
+                user_data: points.user_data[i],
+                point_source_id: points.point_source_id[i],
+            };
+            let xyz = [points.x[i], points.y[i], points.z[i]];
+            filler.push(xyz, &fields, |e| {
+                e.copy_from_slice(&points.extra[i * 6..i * 6 + 6]);
+            });
+        }
+        drop(filler);
+        slab
+    }
+
+    #[test]
+    fn a_slab_filler_packs_what_push_packs() {
+        let options = CloudOptions {
+            extra: vec![RING, RANGE],
+            offset: [10.0, -20.0, 5.0],
+            ..CloudOptions::default()
+        };
+        let packer = RecordPacker::new(&options);
+        // More points than reserved, faults included: same bytes, header
+        // statistics and first fault as one push per point.
+        let mut points = sample(700, 6);
+        points.return_number[3] = 5;
+        for (i, a) in [-200.0, 190.0, 0.003, -0.009, f32::NAN, 179.997]
+            .into_iter()
+            .enumerate()
+        {
+            points.scan_angle_deg[10 + i] = a;
+        }
+        points.x[20] = 0.0105; // 0.5 mm from the 1 mm grid
+        assert_eq!(
+            fill_columns(&packer, &points),
+            pack_columns(&packer, &points)
+        );
+        points.y[400] = 3.0e6; // 3e9 mm from the offset
+        points.z[500] = f64::NAN;
+        let filled = fill_columns(&packer, &points);
+        assert_eq!(filled, pack_columns(&packer, &points));
+        assert_eq!(filled.len(), 698);
+        // Records of another length: nothing packed, the slab refused.
+        let mut slab = packer.slab(0);
+        let mut filler = packer.filler::<{ FORMAT6_RECORD_LEN + 10 }>(&mut slab, 1);
+        let fields = PointFields {
+            time_s: 1.3e9,
+            intensity: 0,
+            return_number: 1,
+            number_of_returns: 1,
+            classification: 0,
+            scan_angle_deg: 0.0,
+            user_data: 0,
+            point_source_id: 0,
+        };
+        filler.push([0.0; 3], &fields, |_| {});
+        drop(filler);
+        assert!(slab.is_empty());
+        let dir = temp_dir("filler");
+        let mut w = CloudWriter::create(&dir.join("x.las"), options).unwrap();
+        assert!(matches!(w.write_packed(&slab), Err(Error::RigValue { .. })));
+        assert!(matches!(
+            w.write_packed(&filled),
+            Err(Error::CoordinateOutOfRange {
+                index: 400,
+                axis: "y",
+                ..
+            })
+        ));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

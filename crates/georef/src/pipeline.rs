@@ -20,7 +20,8 @@ use vlp16::{DataPacket, DecodeCounts, Decoder, PointBatch};
 
 use crate::error::{Error, Result};
 use crate::las_output::{
-    CloudOptions, CloudSummary, CloudWriter, PackedSlab, PointFields, RecordPacker,
+    CloudOptions, CloudSummary, CloudWriter, FORMAT6_RECORD_LEN, PackedSlab, PointFields,
+    RecordPacker,
 };
 use crate::time_sync::MappedPacketClock;
 use crate::velodyne_input::{InputOptions, PayloadKind, VelodynePayload, for_each_payload};
@@ -722,54 +723,124 @@ impl ExtraLayout {
     }
 }
 
-/// Packs one point of a decoded batch at `xyz` (metres, in the cloud's
-/// frame) with its attributes: intensity ×256 (8 → 16 bit), scan angle =
-/// azimuth in (−180, 180], user data = ring, and the extra bytes of `layout`.
-#[inline(always)]
-pub fn pack_point(
-    packer: &RecordPacker,
-    batch: &PointBatch,
-    i: usize,
-    xyz: [f64; 3],
-    point_source_id: u16,
-    layout: ExtraLayout,
-    out: &mut PackedSlab,
-) {
-    let azimuth = batch.azimuth_deg[i];
-    let fields = PointFields {
-        time_s: batch.time_s[i],
-        intensity: u16::from(batch.intensity[i]) << 8,
-        return_number: batch.return_number[i],
-        number_of_returns: batch.number_of_returns[i],
-        classification: 0,
-        scan_angle_deg: if azimuth > 180.0 {
-            azimuth - 360.0
-        } else {
-            azimuth
-        },
-        user_data: batch.ring[i].min(255) as u8,
-        point_source_id,
-    };
-    let ring = batch.ring[i].to_le_bytes();
-    let range = batch.range_m[i].to_le_bytes();
-    match layout {
-        ExtraLayout::RingRange => packer.push(
-            out,
-            xyz,
-            &fields,
-            &[ring[0], ring[1], range[0], range[1], range[2], range[3]],
-        ),
-        ExtraLayout::RingAzimuthRange => {
-            let a = azimuth.to_le_bytes();
-            packer.push(
-                out,
-                xyz,
-                &fields,
-                &[
-                    ring[0], ring[1], a[0], a[1], a[2], a[3], range[0], range[1], range[2],
-                    range[3],
-                ],
-            )
+/// The columns of a decoded batch, each cut to the batch's length, so that
+/// the per-point loops of the stages index them without bounds checks.
+#[derive(Debug, Clone, Copy)]
+pub struct BatchColumns<'a> {
+    len: usize,
+    x: &'a [f32],
+    y: &'a [f32],
+    z: &'a [f32],
+    time_s: &'a [f64],
+    intensity: &'a [u8],
+    ring: &'a [u16],
+    azimuth_deg: &'a [f32],
+    range_m: &'a [f32],
+    return_number: &'a [u8],
+    number_of_returns: &'a [u8],
+}
+
+impl<'a> BatchColumns<'a> {
+    /// The columns of `batch` (a batch whose columns differ in length is
+    /// cut to the shortest).
+    #[inline(always)]
+    pub fn new(batch: &'a PointBatch) -> BatchColumns<'a> {
+        let len = [
+            batch.x.len(),
+            batch.y.len(),
+            batch.z.len(),
+            batch.time_s.len(),
+            batch.intensity.len(),
+            batch.ring.len(),
+            batch.azimuth_deg.len(),
+            batch.range_m.len(),
+            batch.return_number.len(),
+            batch.number_of_returns.len(),
+        ]
+        .into_iter()
+        .min()
+        .unwrap_or(0);
+        BatchColumns {
+            len,
+            x: &batch.x[..len],
+            y: &batch.y[..len],
+            z: &batch.z[..len],
+            time_s: &batch.time_s[..len],
+            intensity: &batch.intensity[..len],
+            ring: &batch.ring[..len],
+            azimuth_deg: &batch.azimuth_deg[..len],
+            range_m: &batch.range_m[..len],
+            return_number: &batch.return_number[..len],
+            number_of_returns: &batch.number_of_returns[..len],
+        }
+    }
+
+    /// Number of points.
+    #[inline(always)]
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether there is no point.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Point `i` in the LiDAR frame, metres; `i` below [`len`](Self::len).
+    #[inline(always)]
+    pub fn sensor_xyz(&self, i: usize) -> [f64; 3] {
+        [
+            f64::from(self.x[i]),
+            f64::from(self.y[i]),
+            f64::from(self.z[i]),
+        ]
+    }
+
+    /// Firing time of point `i`, seconds on the pipeline's time scale.
+    #[inline(always)]
+    pub fn time_s(&self, i: usize) -> f64 {
+        self.time_s[i]
+    }
+
+    /// The LAS fields of point `i`: intensity ×256 (8 → 16 bit), scan
+    /// angle = azimuth in (−180, 180] degrees, user data = ring.
+    #[inline(always)]
+    pub fn fields(&self, i: usize, point_source_id: u16) -> PointFields {
+        let azimuth = self.azimuth_deg[i];
+        PointFields {
+            time_s: self.time_s[i],
+            intensity: u16::from(self.intensity[i]) << 8,
+            return_number: self.return_number[i],
+            number_of_returns: self.number_of_returns[i],
+            classification: 0,
+            scan_angle_deg: if azimuth > 180.0 {
+                azimuth - 360.0
+            } else {
+                azimuth
+            },
+            user_data: self.ring[i].min(255) as u8,
+            point_source_id,
+        }
+    }
+
+    /// Writes the extra bytes of [`ExtraLayout::RingRange`] for point `i`
+    /// into `extra` (6 bytes).
+    #[inline(always)]
+    pub fn write_ring_range(&self, i: usize, extra: &mut [u8]) {
+        if let Some(e) = extra.get_mut(..6) {
+            e[0..2].copy_from_slice(&self.ring[i].to_le_bytes());
+            e[2..6].copy_from_slice(&self.range_m[i].to_le_bytes());
+        }
+    }
+
+    /// Writes the extra bytes of [`ExtraLayout::RingAzimuthRange`] for
+    /// point `i` into `extra` (10 bytes).
+    #[inline(always)]
+    pub fn write_ring_azimuth_range(&self, i: usize, extra: &mut [u8]) {
+        if let Some(e) = extra.get_mut(..10) {
+            e[0..2].copy_from_slice(&self.ring[i].to_le_bytes());
+            e[2..6].copy_from_slice(&self.azimuth_deg[i].to_le_bytes());
+            e[6..10].copy_from_slice(&self.range_m[i].to_le_bytes());
         }
     }
 }
@@ -786,14 +857,12 @@ impl PointStage for SensorFrame {
         out: &mut PackedSlab,
         _drops: &mut StageDrops,
     ) {
-        packer.reserve(out, batch.len());
-        for i in 0..batch.len() {
-            let xyz = [
-                f64::from(batch.x[i]),
-                f64::from(batch.y[i]),
-                f64::from(batch.z[i]),
-            ];
-            pack_point(packer, batch, i, xyz, 0, ExtraLayout::RingAzimuthRange, out);
+        let columns = BatchColumns::new(batch);
+        let mut filler = packer.filler::<{ FORMAT6_RECORD_LEN + 10 }>(out, columns.len());
+        for i in 0..columns.len() {
+            filler.push(columns.sensor_xyz(i), &columns.fields(i, 0), |e| {
+                columns.write_ring_azimuth_range(i, e)
+            });
         }
     }
 }
