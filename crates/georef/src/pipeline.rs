@@ -694,13 +694,25 @@ std::thread_local! {
     static TASK_BATCH: std::cell::RefCell<PointBatch> = std::cell::RefCell::new(PointBatch::default());
 }
 
+/// First and last of `times` (NaN ignored), over four lanes without
+/// branches.
 fn time_span(times: &[f64]) -> Option<(f64, f64)> {
-    times
-        .iter()
-        .fold(None, |acc: Option<(f64, f64)>, &t| match acc {
-            None => Some((t, t)),
-            Some((a, b)) => Some((a.min(t), b.max(t))),
-        })
+    let mut lo = [f64::INFINITY; 4];
+    let mut hi = [f64::NEG_INFINITY; 4];
+    let mut lanes = times.chunks_exact(4);
+    for quad in &mut lanes {
+        for k in 0..4 {
+            lo[k] = if quad[k] < lo[k] { quad[k] } else { lo[k] };
+            hi[k] = if quad[k] > hi[k] { quad[k] } else { hi[k] };
+        }
+    }
+    for &t in lanes.remainder() {
+        lo[0] = if t < lo[0] { t } else { lo[0] };
+        hi[0] = if t > hi[0] { t } else { hi[0] };
+    }
+    let lo = lo.into_iter().fold(f64::INFINITY, f64::min);
+    let hi = hi.into_iter().fold(f64::NEG_INFINITY, f64::max);
+    (lo <= hi).then_some((lo, hi))
 }
 
 /// Which extra-bytes dimensions a stage writes after the LAS fields.
@@ -1001,6 +1013,27 @@ mod tests {
         assert_eq!(c.counts.packets, a.counts.packets - 1);
         assert!(c.cloud.points < a.cloud.points && c.cloud.points > 500_000);
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn time_span_is_the_smallest_and_largest_time() {
+        assert_eq!(time_span(&[]), None);
+        assert_eq!(time_span(&[f64::NAN]), None);
+        for n in 1..12 {
+            let times: Vec<f64> = (0..n)
+                .map(|i| {
+                    if i == 2 {
+                        f64::NAN
+                    } else {
+                        1e9 + ((i * 7) % 5) as f64 * 1e-6 - i as f64
+                    }
+                })
+                .collect();
+            let known = times.iter().filter(|t| !t.is_nan());
+            let lo = known.clone().copied().reduce(f64::min);
+            let hi = known.copied().reduce(f64::max);
+            assert_eq!(time_span(&times), lo.zip(hi), "{times:?}");
+        }
     }
 
     #[test]

@@ -445,6 +445,13 @@ impl Decoder {
             let first = &packet.blocks[k * stride];
             let second = &packet.blocks[(k * stride + 1).min(BLOCKS_PER_PACKET - 1)];
             for ch in 0..CHANNELS_PER_BLOCK {
+                let a = first.channels[ch];
+                let b = second.channels[ch];
+                // No return at all: no firing to place.
+                if a.distance.get() == 0 && (!dual || b.distance.get() == 0) {
+                    counts.zero_distance += if dual { 2 } else { 1 };
+                    continue;
+                }
                 let laser = &self.lasers[self.channel_laser[ch]];
                 let mut azimuth_deg = block_azimuth_deg + channel_turn_cdeg[ch] * 0.01;
                 if azimuth_deg >= 360.0 {
@@ -460,20 +467,14 @@ impl Decoder {
                     },
                     azimuth_deg: azimuth_deg as f32,
                 };
-                let a = first.channels[ch];
                 if !dual {
                     let raw = a.distance.get();
-                    if raw == 0 {
-                        counts.zero_distance += 1;
-                    } else {
-                        self.emit(&firing, raw, a.reflectivity, 1, 1, &mut staged, &mut counts);
-                    }
+                    self.emit(&firing, raw, a.reflectivity, 1, 1, &mut staged, &mut counts);
                     continue;
                 }
                 // First block of a pair: last return; second: strongest
                 // (or second-strongest when the strongest is the last).
                 let (d_last, i_last) = (a.distance.get(), a.reflectivity);
-                let b = second.channels[ch];
                 let (d_strong, i_strong) = (b.distance.get(), b.reflectivity);
                 counts.zero_distance += u64::from(d_last == 0) + u64::from(d_strong == 0);
                 if d_last != 0 && (d_last, i_last) == (d_strong, i_strong) {
