@@ -533,17 +533,52 @@ impl RecordPacker {
         fields: &PointFields,
         r: &mut [u8; FORMAT6_RECORD_LEN],
     ) -> std::result::Result<[i32; 3], usize> {
-        let Packing {
-            scale,
-            offset,
-            time_offset,
-        } = self.packing;
+        let Packing { offset, .. } = self.packing;
+        // The three coordinates and the scan angle side by side, branch-free
+        // (pairs of lanes for the vector unit); the exact path when any of
+        // them needs it.
+        let v = [
+            xyz[0] - offset[0],
+            xyz[1] - offset[1],
+            xyz[2] - offset[2],
+            f64::from(fields.scan_angle_deg),
+        ];
+        let inverse = [
+            self.inverse_scale[0],
+            self.inverse_scale[1],
+            self.inverse_scale[2],
+            1.0 / 0.006,
+        ];
+        let mut n = [0i32; 4];
+        let mut fits = true;
+        for k in 0..4 {
+            let (units, ok) = scaled_to_i32_fast(v[k], inverse[k]);
+            n[k] = units;
+            fits &= ok;
+        }
+        if !fits {
+            return self.format6_exact(xyz, fields, r);
+        }
+        let units = [n[0], n[1], n[2]];
+        self.write_format6(units, n[3].clamp(-30_000, 30_000) as i16, fields, r);
+        Ok(units)
+    }
+
+    /// [`format6`](Self::format6) on the exact path, point by point.
+    #[cold]
+    #[inline(never)]
+    fn format6_exact(
+        &self,
+        xyz: [f64; 3],
+        fields: &PointFields,
+        r: &mut [u8; FORMAT6_RECORD_LEN],
+    ) -> std::result::Result<[i32; 3], usize> {
+        let Packing { scale, offset, .. } = self.packing;
         let mut units = [0i32; 3];
         for axis in 0..3 {
             let v = xyz[axis] - offset[axis];
             units[axis] = scaled_to_i32(v, scale[axis], self.inverse_scale[axis]).ok_or(axis)?;
         }
-        let returns = fields.return_number & 0x0F;
         // 0.006° units, clamped to ±180°; NaN stores 0.
         // (Rounding is monotonic and the bounds are integers: clamping the
         // rounded value is clamping the quotient, then rounding.)
@@ -555,6 +590,21 @@ impl RecordPacker {
             )
             .unwrap_or(0),
         } as i16;
+        self.write_format6(units, angle, fields, r);
+        Ok(units)
+    }
+
+    /// Writes the 30 bytes of a point format 6 record: stored x y z
+    /// `units`, scan angle `angle` (0.006° units), the rest from `fields`.
+    #[inline(always)]
+    fn write_format6(
+        &self,
+        units: [i32; 3],
+        angle: i16,
+        fields: &PointFields,
+        r: &mut [u8; FORMAT6_RECORD_LEN],
+    ) {
+        let returns = fields.return_number & 0x0F;
         r[0..4].copy_from_slice(&units[0].to_le_bytes());
         r[4..8].copy_from_slice(&units[1].to_le_bytes());
         r[8..12].copy_from_slice(&units[2].to_le_bytes());
@@ -565,9 +615,24 @@ impl RecordPacker {
         r[17] = fields.user_data;
         r[18..20].copy_from_slice(&angle.to_le_bytes());
         r[20..22].copy_from_slice(&fields.point_source_id.to_le_bytes());
-        r[22..30].copy_from_slice(&(fields.time_s - time_offset).to_le_bytes());
-        Ok(units)
+        r[22..30].copy_from_slice(&(fields.time_s - self.packing.time_offset).to_le_bytes());
     }
+}
+
+/// `round(v / s)` as [`scaled_to_i32`] gives it when its fast path
+/// applies (`inverse` = 1/s), branch-free, and whether it did: when not,
+/// the value is meaningless and the exact path must decide.
+#[inline(always)]
+fn scaled_to_i32_fast(v: f64, inverse: f64) -> (i32, bool) {
+    const SHIFTER: f64 = 6_755_399_441_055_744.0; // 1.5 · 2⁵²
+    let q = v * inverse;
+    let shifted = q + SHIFTER;
+    let nearest = shifted - SHIFTER; // exact: an integer below 2⁵¹
+    let rest = q - nearest; // exact, in [−½, ½]
+    // Below 2.1e9 the low 32 bits of the shifted mantissa are the nearest
+    // integer, two's complement (the shifter's are zero; i32::MAX ≈ 2.147e9).
+    let fits = (q.abs() < 2.1e9) & (0.5 - rest.abs() > 1.0e-5);
+    (shifted.to_bits() as u32 as i32, fits)
 }
 
 /// Packs records of `R` bytes (30 + the extra bytes) into a [`PackedSlab`]
@@ -1350,16 +1415,9 @@ fn write_tail_and_header(file: &mut File, tail: &[u8], head: &[u8]) -> std::io::
 /// stored integer as `round_to_i32(v / s)`, always.
 #[inline(always)]
 fn scaled_to_i32(v: f64, s: f64, inverse: f64) -> Option<i32> {
-    const SHIFTER: f64 = 6_755_399_441_055_744.0; // 1.5 · 2⁵²
-    let q = v * inverse;
-    // Below 2.1e9 the nearest integer is an i32 (i32::MAX ≈ 2.147e9).
-    if q.abs() < 2.1e9 {
-        let shifted = q + SHIFTER;
-        let nearest = shifted - SHIFTER; // exact: an integer below 2⁵¹
-        let rest = q - nearest; // exact, in [−½, ½]
-        if 0.5 - rest.abs() > 1.0e-5 {
-            return Some((shifted.to_bits() as i64 - SHIFTER.to_bits() as i64) as i32);
-        }
+    let (n, fits) = scaled_to_i32_fast(v, inverse);
+    if fits {
+        return Some(n);
     }
     round_to_i32(quotient_for_rounding(v, s, inverse))
 }
@@ -1581,6 +1639,52 @@ mod tests {
         }
         drop(filler);
         slab
+    }
+
+    #[test]
+    fn packed_coordinates_and_angles_are_the_rounded_quotients() {
+        // Against the plain definition: round half away from zero of the
+        // quotient, for values on, near and between the ties.
+        let options = CloudOptions {
+            extra: vec![],
+            offset: [10.0, -20.0, 5.0],
+            ..CloudOptions::default()
+        };
+        let packer = RecordPacker::new(&options);
+        let mut slab = packer.slab(0);
+        let mut expected = Vec::new();
+        for k in -400i32..400 {
+            let tie = (f64::from(k) + 0.5) * 0.001;
+            let xyz = [
+                10.0 + tie,
+                -20.0 + f64::from(k) * 0.0123456,
+                5.0 - tie * 7.0,
+            ];
+            let angle = (k as f32) * 0.4503 + if k % 3 == 0 { 0.003 } else { 0.0 };
+            let fields = PointFields {
+                time_s: 1.3e9,
+                intensity: 0,
+                return_number: 1,
+                number_of_returns: 1,
+                classification: 0,
+                scan_angle_deg: angle,
+                user_data: 0,
+                point_source_id: 0,
+            };
+            packer.push(&mut slab, xyz, &fields, &[]);
+            let units = [0, 1, 2].map(|a| ((xyz[a] - options.offset[a]) / 0.001).round() as i32);
+            let degrees = (f64::from(angle) / 0.006)
+                .round()
+                .clamp(-30_000.0, 30_000.0) as i16;
+            expected.push((units, degrees));
+        }
+        for (r, (units, degrees)) in slab.bytes().chunks_exact(FORMAT6_RECORD_LEN).zip(expected) {
+            for a in 0..3 {
+                let got = i32::from_le_bytes(r[4 * a..4 * a + 4].try_into().unwrap());
+                assert_eq!(got, units[a], "axis {a}");
+            }
+            assert_eq!(i16::from_le_bytes(r[18..20].try_into().unwrap()), degrees);
+        }
     }
 
     #[test]
