@@ -429,7 +429,13 @@ impl Decoder {
         }
 
         let packet_time_s = time_base_s + f64::from(packet.timestamp_us()) * 1e-6;
-        let mut staged = StagedPoints::new();
+        let start = out.len();
+        let Some(mut staged) = PacketPoints::new(out, start) else {
+            out.truncate(start);
+            return Err(Error::ModelMismatch(
+                "no room for a packet's returns in the batch".into(),
+            ));
+        };
 
         let returns = self.config.returns;
         for k in 0..azimuth_blocks {
@@ -523,7 +529,8 @@ impl Decoder {
                 }
             }
         }
-        staged.drain_into(out);
+        let written = staged.written;
+        out.truncate(start + written);
         Ok(counts)
     }
 
@@ -537,7 +544,7 @@ impl Decoder {
         reflectivity: u8,
         return_number: u8,
         number_of_returns: u8,
-        out: &mut StagedPoints,
+        out: &mut PacketPoints<'_>,
         counts: &mut DecodeCounts,
     ) {
         let laser = firing.laser;
@@ -669,41 +676,139 @@ fn fit_rotation(positions: &[f64], azimuths: &[f64]) -> Rotation {
     }
 }
 
-/// The returns of one packet, gathered before they go into the batch
-/// column by column ([`PointBatch::extend_from_points`]): ten pushes per
-/// point cost more than the rest of the decoding. The buffer is the
-/// thread's, reused from packet to packet.
-struct StagedPoints {
-    points: Vec<SensorPoint>,
+/// Most returns of one packet: 12 blocks of 32 single returns, or 6 pairs
+/// of blocks of 32 firings with two returns each.
+const PACKET_POINTS: usize = BLOCKS_PER_PACKET * CHANNELS_PER_BLOCK;
+
+/// The returns of one packet, written in place into the batch's columns:
+/// each column grows by room for a whole packet once, the returns go into
+/// that room (one store per column, no growth check per point), and
+/// [`PointBatch::truncate`] then cuts the columns to the returns written.
+struct PacketPoints<'b> {
+    x: &'b mut [f32; PACKET_POINTS],
+    y: &'b mut [f32; PACKET_POINTS],
+    z: &'b mut [f32; PACKET_POINTS],
+    time_s: &'b mut [f64; PACKET_POINTS],
+    intensity: &'b mut [u8; PACKET_POINTS],
+    ring: &'b mut [u16; PACKET_POINTS],
+    azimuth_deg: &'b mut [f32; PACKET_POINTS],
+    range_m: &'b mut [f32; PACKET_POINTS],
+    return_number: &'b mut [u8; PACKET_POINTS],
+    number_of_returns: &'b mut [u8; PACKET_POINTS],
+    written: usize,
 }
 
-std::thread_local! {
-    static STAGING: std::cell::Cell<Vec<SensorPoint>> = const { std::cell::Cell::new(Vec::new()) };
+/// Room for a packet's returns at the end of a column.
+fn packet_room<T: Clone>(
+    column: &mut Vec<T>,
+    start: usize,
+    fill: T,
+) -> Option<&mut [T; PACKET_POINTS]> {
+    column.resize(start + PACKET_POINTS, fill);
+    column.get_mut(start..)?.first_chunk_mut()
 }
 
-impl StagedPoints {
-    fn new() -> StagedPoints {
-        let mut points = STAGING.take();
-        points.clear();
-        points.reserve(BLOCKS_PER_PACKET * CHANNELS_PER_BLOCK);
-        StagedPoints { points }
+impl<'b> PacketPoints<'b> {
+    /// Room at the end of `batch` (whose length is `start`).
+    fn new(batch: &'b mut PointBatch, start: usize) -> Option<PacketPoints<'b>> {
+        // Filled with patterns that are not one repeated byte where it
+        // matters: loops of vector stores rather than byte-counted memsets.
+        Some(PacketPoints {
+            x: packet_room(&mut batch.x, start, f32::NAN)?,
+            y: packet_room(&mut batch.y, start, f32::NAN)?,
+            z: packet_room(&mut batch.z, start, f32::NAN)?,
+            time_s: packet_room(&mut batch.time_s, start, f64::NAN)?,
+            intensity: packet_room(&mut batch.intensity, start, 0)?,
+            ring: packet_room(&mut batch.ring, start, 0)?,
+            azimuth_deg: packet_room(&mut batch.azimuth_deg, start, f32::NAN)?,
+            range_m: packet_room(&mut batch.range_m, start, f32::NAN)?,
+            return_number: packet_room(&mut batch.return_number, start, 0)?,
+            number_of_returns: packet_room(&mut batch.number_of_returns, start, 0)?,
+            written: 0,
+        })
     }
 
     #[inline(always)]
     fn push(&mut self, p: SensorPoint) {
-        self.points.push(p);
-    }
-
-    /// Appends the points to `out`, and gives the buffer back to the thread.
-    fn drain_into(self, out: &mut PointBatch) {
-        out.extend_from_points(&self.points);
-        STAGING.set(self.points);
+        let i = self.written;
+        if i >= PACKET_POINTS {
+            return; // a packet has no more returns than that
+        }
+        self.x[i] = p.x;
+        self.y[i] = p.y;
+        self.z[i] = p.z;
+        self.time_s[i] = p.time_s;
+        self.intensity[i] = p.intensity;
+        self.ring[i] = p.ring;
+        self.azimuth_deg[i] = p.azimuth_deg;
+        self.range_m[i] = p.range_m;
+        self.return_number[i] = p.return_number;
+        self.number_of_returns[i] = p.number_of_returns;
+        self.written += 1;
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn packets_decoded_into_one_batch_are_the_packets_decoded_alone() {
+        // Dual and single packets with returns missing here and there, so
+        // that each leaves part of its room unused.
+        use crate::encode::{DataPacketBuilder, FiringRecord};
+        use crate::model::ReturnMode;
+        let decoder = Decoder::new(Model::Vlp16, DecoderConfig::default());
+        let mut packets = Vec::new();
+        for (p, mode) in [ReturnMode::Dual, ReturnMode::Strongest, ReturnMode::Dual]
+            .into_iter()
+            .enumerate()
+        {
+            let mut b = DataPacketBuilder::new(Model::Vlp16, mode);
+            for block in 0..12 {
+                let az = (p * 480 + block / 2 * 40) as u16;
+                b.set_block_azimuth(
+                    block,
+                    if mode == ReturnMode::Dual {
+                        az
+                    } else {
+                        az + (block % 2 * 20) as u16
+                    },
+                );
+                for ch in 0..32 {
+                    let d = ((block * 7 + ch * 3 + p) % 5) as u16 * 1000;
+                    b.set_record(
+                        block,
+                        ch,
+                        FiringRecord {
+                            distance: d,
+                            reflectivity: ch as u8,
+                        },
+                    );
+                }
+            }
+            b.set_timestamp_us(1_000 + 1_327 * p as u32);
+            packets.push(b.to_bytes());
+        }
+        let views: Vec<&DataPacket> = packets
+            .iter()
+            .map(|b| DataPacket::from_bytes(b).unwrap())
+            .collect();
+        let mut together = PointBatch::default();
+        let mut alone = PointBatch::default();
+        for i in 0..views.len() {
+            decoder
+                .decode_in_context(&views, i, 0.0, &mut together)
+                .unwrap();
+            let mut one = PointBatch::default();
+            let counts = decoder.decode_in_context(&views, i, 0.0, &mut one).unwrap();
+            assert_eq!(counts.points as usize, one.len());
+            assert!(!one.is_empty() && one.len() < PACKET_POINTS);
+            assert!(one.time_s.iter().all(|t| t.is_finite()));
+            alone.extend_from(&one);
+        }
+        assert_eq!(together, alone);
+    }
 
     #[test]
     fn steps_wrap_at_36000() {

@@ -96,6 +96,21 @@ impl PointBatch {
         self.number_of_returns.clear();
     }
 
+    /// Keeps the first `n` points (all when there are fewer), keeping the
+    /// allocations.
+    pub fn truncate(&mut self, n: usize) {
+        self.x.truncate(n);
+        self.y.truncate(n);
+        self.z.truncate(n);
+        self.time_s.truncate(n);
+        self.intensity.truncate(n);
+        self.ring.truncate(n);
+        self.azimuth_deg.truncate(n);
+        self.range_m.truncate(n);
+        self.return_number.truncate(n);
+        self.number_of_returns.truncate(n);
+    }
+
     /// Reserves room for `n` more points.
     pub fn reserve(&mut self, n: usize) {
         self.x.reserve(n);
