@@ -556,23 +556,24 @@ impl RecordPacker {
             n[k] = units;
             fits &= ok;
         }
-        if !fits {
-            return self.format6_exact(xyz, fields, r);
-        }
-        let units = [n[0], n[1], n[2]];
-        self.write_format6(units, n[3].clamp(-30_000, 30_000) as i16, fields, r);
+        let (units, angle) = if fits {
+            ([n[0], n[1], n[2]], n[3].clamp(-30_000, 30_000) as i16)
+        } else {
+            self.exact_units(xyz, fields.scan_angle_deg)?
+        };
+        self.write_format6(units, angle, fields, r);
         Ok(units)
     }
 
-    /// [`format6`](Self::format6) on the exact path, point by point.
+    /// The stored x y z and scan angle of [`format6`](Self::format6) on the
+    /// exact path; the axis that does not fit an i32 otherwise.
     #[cold]
     #[inline(never)]
-    fn format6_exact(
+    fn exact_units(
         &self,
         xyz: [f64; 3],
-        fields: &PointFields,
-        r: &mut [u8; FORMAT6_RECORD_LEN],
-    ) -> std::result::Result<[i32; 3], usize> {
+        scan_angle_deg: f32,
+    ) -> std::result::Result<([i32; 3], i16), usize> {
         let Packing { scale, offset, .. } = self.packing;
         let mut units = [0i32; 3];
         for axis in 0..3 {
@@ -582,7 +583,7 @@ impl RecordPacker {
         // 0.006° units, clamped to ±180°; NaN stores 0.
         // (Rounding is monotonic and the bounds are integers: clamping the
         // rounded value is clamping the quotient, then rounding.)
-        let degrees = f64::from(fields.scan_angle_deg);
+        let degrees = f64::from(scan_angle_deg);
         let angle = match scaled_to_i32(degrees, 0.006, 1.0 / 0.006) {
             Some(units) => units.clamp(-30_000, 30_000),
             None => round_to_i32(
@@ -590,8 +591,7 @@ impl RecordPacker {
             )
             .unwrap_or(0),
         } as i16;
-        self.write_format6(units, angle, fields, r);
-        Ok(units)
+        Ok((units, angle))
     }
 
     /// Writes the 30 bytes of a point format 6 record: stored x y z
