@@ -978,14 +978,20 @@ impl LinearPoseSpan {
     /// The span with a fixed mounting folded in: for points in a sensor
     /// frame with `p_vehicle = mount · p + lever_arm_m` (FLU, metres), the
     /// products with the span's rotations are taken once per span instead
-    /// of once per point.
+    /// of once per point. An identity mounting (the common one) is not
+    /// multiplied at all: the products would be the same matrices.
     pub fn mounted(&self, mount: &Matrix3<f64>, lever_arm_m: &Vector3<f64>) -> MountedPoseSpan {
+        let (rotation, rotation_rate) = if *mount == Matrix3::identity() {
+            (self.rotation, self.rotation_rate)
+        } else {
+            (self.rotation * mount, self.rotation_rate * mount)
+        };
         MountedPoseSpan {
             start_s: self.start_s,
             end_s: self.end_s,
             inv_len: self.inv_len,
-            rotation: self.rotation * mount,
-            rotation_rate: self.rotation_rate * mount,
+            rotation,
+            rotation_rate,
             offset_m: self.position_enu_m + self.rotation * lever_arm_m,
             offset_rate: self.position_rate + self.rotation_rate * lever_arm_m,
         }

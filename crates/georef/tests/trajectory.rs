@@ -811,6 +811,12 @@ fn linear_pose_spans_stay_within_micrometres_of_the_exact_pose() {
         let c = s.mounted(&mount, &lever).sensor_to_world(t, &sensor_point);
         worst_mounted =
             worst_mounted.max((c - s.vehicle_to_world(t, &(mount * sensor_point + lever))).norm());
+        // An identity mounting, taken without the products.
+        let level = s
+            .mounted(&nalgebra::Matrix3::identity(), &lever)
+            .sensor_to_world(t, &sensor_point);
+        worst_mounted =
+            worst_mounted.max((level - s.vehicle_to_world(t, &(sensor_point + lever))).norm());
         t += 2.304e-6 * 7.0;
     }
     // d·φ²/8 with φ the turn over 100 µs: 2π rad/s plus the jitter's
