@@ -15,12 +15,20 @@
 //! coordinates as given, `dx·dx + dy·dy + dz·dz`, so a query's answer is the
 //! same bit for bit whatever window it is asked in.
 
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 
 /// Bits of a cube coordinate per axis in the 63-bit Morton key.
 const AXIS_BITS: u32 = 21;
+
+/// The first scan of a query's candidates offers those within this
+/// factor of the k-th squared distance of the query before (then all
+/// within the clearance when fewer than k are): a guess, not a bound.
+const HINT_FACTOR: f64 = 2.0;
 
 /// Points per octree node below which the descent scans the node.
 const LEAF_POINTS: usize = 24;
@@ -63,11 +71,15 @@ pub struct CellGrid {
     cell_starts: Vec<u32>,
 }
 
-/// A node of a 3 × 3 × 3 block: its sorted points and node coordinates.
+/// The octree nodes met and not yet opened by the best-first search,
+/// nearest first: (squared box distance as f64 bits, level, key prefix,
+/// sorted points start, end).
+type OpenNodes = BinaryHeap<Reverse<(u64, u32, u64, usize, usize)>>;
+
+/// A node of a 3 × 3 × 3 block: its sorted points and box.
 #[derive(Debug, Clone)]
 struct BlockNode {
     points: std::ops::Range<usize>,
-    corner: [u64; 3],
     /// The node's box widened by the slack, metres.
     lo: [f64; 3],
     hi: [f64; 3],
@@ -178,12 +190,10 @@ impl Candidates {
         self.within.resize(self.x.len(), 0.0);
     }
 
-    /// Offers every candidate but number `skip` (the query itself) whose
-    /// squared distance is at most `bound2` (m²) to `nearest`: the squared
-    /// distances `dx·dx + dy·dy + dz·dz`, as [`squared_distance`] computes
-    /// them. The k nearest within the bound are those of all candidates
-    /// when k of them lie within it.
-    fn offer_within(&mut self, q: &[f64; 3], skip: usize, bound2: f64, nearest: &mut Nearest) {
+    /// Computes the squared distance of every candidate to `q` (m²), as
+    /// [`squared_distance`] does, `dx·dx + dy·dy + dz·dz`; candidate
+    /// number `skip` (the query itself) gets ∞.
+    fn distances(&mut self, q: &[f64; 3], skip: usize) {
         let n = self.x.len();
         let (x, y, z, d2) = (&self.x[..n], &self.y[..n], &self.z[..n], &mut self.d2[..n]);
         for i in 0..n {
@@ -193,11 +203,19 @@ impl Candidates {
         if let Some(own) = d2.get_mut(skip) {
             *own = f64::INFINITY;
         }
+    }
+
+    /// Offers to `nearest` every candidate whose squared distance (from
+    /// the last [`Candidates::distances`]) is at most `bound2` (m²). The k
+    /// nearest within the bound are those of all candidates when k of
+    /// them lie within it.
+    fn offer_within(&mut self, bound2: f64, nearest: &mut Nearest) {
+        let n = self.d2.len().min(self.within.len());
         // Branch-free compaction: most candidates lie beyond the bound.
         let within = &mut self.within[..n];
         // After i candidates m ≤ i: the write is in bounds.
         let mut m = 0;
-        for &d in d2.iter() {
+        for &d in &self.d2[..n] {
             within[m] = d;
             m += usize::from(d <= bound2);
         }
@@ -207,66 +225,122 @@ impl Candidates {
     }
 }
 
-/// Open-addressing table from an occupied cube's Morton key to its index
-/// in the table of occupied cubes. The cubes of one group of 4 × 4 × 4
-/// (a key's low 6 bits) hash to one run of 64 slots, so that the 27
-/// lookups of a block, and the blocks of the next cubes in key order, fall
-/// in a few cache lines.
+/// Where the occupied cubes are, by Morton key: one entry per group of
+/// 4 × 4 × 4 cubes (a key's low 6 bits), holding which of its 64 cubes are
+/// occupied (a bit mask) and the index of its first occupied cube in the
+/// table of occupied cubes. The occupied cubes of a group are consecutive
+/// in key order, so a cube's index is the group's first plus the number
+/// of occupied cubes before it in the mask; an empty cube costs a bit test.
+/// The groups are found in an open-addressing table (a block's 27 cubes
+/// lie in at most 8 groups).
 #[derive(Debug, Clone)]
 struct CubeIndex {
-    /// (key, index); `EMPTY` keys are free slots.
-    slots: Vec<(u64, u32)>,
+    /// (group key, mask, first cube); `EMPTY` group keys are free slots.
+    slots: Vec<GroupSlot>,
     shift: u32,
-    /// Low key bits kept as the slot's low bits (0 for small tables).
-    group_bits: u32,
+}
+
+/// One group of 4 × 4 × 4 cubes in the [`CubeIndex`].
+#[derive(Debug, Clone, Copy)]
+struct GroupSlot {
+    /// The cubes' Morton key without its low 6 bits.
+    group: u64,
+    /// Bit `b` set: the cube of low key bits `b` is occupied.
+    occupied: u64,
+    /// Index of the group's first occupied cube in the occupied cubes.
+    first: u32,
 }
 
 impl CubeIndex {
-    /// No Morton key of 21-bit coordinates has the top bit set.
+    /// No group key of 21-bit coordinates has the top bit set.
     const EMPTY: u64 = u64::MAX;
 
+    /// The index of the sorted, distinct occupied cube `keys`.
     fn new(keys: &[u64]) -> CubeIndex {
-        let bits = (2 * keys.len().max(1))
+        let mut groups: Vec<GroupSlot> = Vec::new();
+        for (i, &key) in keys.iter().enumerate() {
+            let bit = 1u64 << (key & 63);
+            match groups.last_mut() {
+                Some(g) if g.group == key >> 6 => g.occupied |= bit,
+                _ => groups.push(GroupSlot {
+                    group: key >> 6,
+                    occupied: bit,
+                    first: i as u32,
+                }),
+            }
+        }
+        let bits = (2 * groups.len().max(1))
             .next_power_of_two()
             .trailing_zeros()
             .max(1);
-        let group_bits = if bits > 7 { 6 } else { 0 };
         let mut index = CubeIndex {
-            slots: vec![(Self::EMPTY, 0); 1 << bits],
-            shift: 64 - (bits - group_bits),
-            group_bits,
+            slots: vec![
+                GroupSlot {
+                    group: Self::EMPTY,
+                    occupied: 0,
+                    first: 0,
+                };
+                1 << bits
+            ],
+            shift: 64 - bits,
         };
         let mask = index.slots.len() - 1;
-        for (i, &key) in keys.iter().enumerate() {
-            let mut at = index.slot(key);
-            while index.slots[at].0 != Self::EMPTY {
+        for g in groups {
+            let mut at = index.slot(g.group);
+            while index.slots[at].group != Self::EMPTY {
                 at = (at + 1) & mask;
             }
-            index.slots[at] = (key, i as u32);
+            index.slots[at] = g;
         }
         index
     }
 
-    fn slot(&self, key: u64) -> usize {
-        let g = self.group_bits;
-        let h = (key >> g).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-        // The group's run, and a permutation of the run's slots that differs
-        // between groups (groups sharing a run would collide slot for slot:
-        // the cubes of surfaces of one orientation have the same low bits).
-        let (group, perm) = (h >> self.shift, h >> (self.shift - 6));
-        (group << g | (key ^ perm) & ((1 << g) - 1)) as usize
+    fn slot(&self, group: u64) -> usize {
+        (group.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize
     }
 
-    fn get(&self, key: u64) -> Option<usize> {
+    /// The group of cubes with key prefix `group` (key >> 6), if any
+    /// cube of it is occupied: (occupied mask, first cube index).
+    #[inline]
+    fn group(&self, group: u64) -> Option<(u64, u32)> {
         let mask = self.slots.len() - 1;
-        let mut at = self.slot(key);
+        let mut at = self.slot(group);
         loop {
-            match self.slots[at] {
-                (k, i) if k == key => return Some(i as usize),
-                (Self::EMPTY, _) => return None,
-                _ => at = (at + 1) & mask,
+            let s = &self.slots[at];
+            if s.group == group {
+                return Some((s.occupied, s.first));
             }
+            if s.group == Self::EMPTY {
+                return None;
+            }
+            at = (at + 1) & mask;
         }
+    }
+
+    /// The indices (a range in the occupied cubes) of the occupied cubes
+    /// whose keys have low 6 bits in `low` (within one group `key >> 6`).
+    #[inline]
+    fn cubes(&self, group: u64, low: std::ops::Range<u32>) -> std::ops::Range<usize> {
+        match self.group(group) {
+            Some((occupied, first)) => {
+                let below = |b: u32| {
+                    let m = if b >= 64 { u64::MAX } else { (1u64 << b) - 1 };
+                    (occupied & m).count_ones()
+                };
+                let lo = first + below(low.start);
+                let hi = first + below(low.end);
+                lo as usize..hi as usize
+            }
+            None => 0..0,
+        }
+    }
+
+    /// The index of occupied cube `key`, if occupied.
+    #[cfg(test)]
+    fn get(&self, key: u64) -> Option<usize> {
+        let low = (key & 63) as u32;
+        let r = self.cubes(key >> 6, low..low + 1);
+        (!r.is_empty()).then_some(r.start)
     }
 }
 
@@ -332,6 +406,29 @@ fn morton(c: [u64; 3]) -> u64 {
 fn demorton(key: u64) -> [u64; 3] {
     [compact(key), compact(key >> 1), compact(key >> 2)]
 }
+
+/// The 27 nodes of a 3 × 3 × 3 block as offsets per axis (0: −1, 1: the
+/// centre's, 2: +1), by rank: the centre, the 6 sharing a face with it,
+/// the 12 sharing an edge, the 8 corners.
+const BLOCK_OFFSETS: [[usize; 3]; 27] = {
+    let mut out = [[1usize; 3]; 27];
+    let mut n = 0;
+    let mut rank = 0;
+    while rank <= 3 {
+        let mut i = 0;
+        while i < 27 {
+            let o: [usize; 3] = [i % 3, i / 3 % 3, i / 9];
+            let r = o[0].abs_diff(1) + o[1].abs_diff(1) + o[2].abs_diff(1);
+            if r == rank {
+                out[n] = o;
+                n += 1;
+            }
+            i += 1;
+        }
+        rank += 1;
+    }
+    out
+};
 
 impl CellGrid {
     /// Sorts `points` (metres, finite) into cubes sized from their density:
@@ -440,26 +537,21 @@ impl CellGrid {
 
     /// The sorted points in the octree node of `level` with key prefix `prefix`.
     fn node(&self, level: u32, prefix: u64) -> std::ops::Range<usize> {
-        if level == 0 {
-            return match self.cube_index.get(prefix) {
-                Some(at) => self.cell_starts[at] as usize..self.cell_starts[at + 1] as usize,
-                None => 0..0,
-            };
-        }
-        if level == 1 {
-            // The 8 cubes of the node follow each other in key order; they
-            // lie in one group of the cube index (no search of the keys).
-            let (mut lo, mut hi) = (u32::MAX, 0);
-            for child in 0..8 {
-                if let Some(at) = self.cube_index.get(prefix << 3 | child) {
-                    lo = lo.min(self.cell_starts[at]);
-                    hi = hi.max(self.cell_starts[at + 1]);
-                }
-            }
-            return if lo < hi {
-                lo as usize..hi as usize
+        if level <= 1 {
+            // A cube, or the 8 cubes of a level-1 node: consecutive cubes
+            // of one group of the cube index (no search of the keys).
+            let (group, low) = if level == 0 {
+                let low = (prefix & 63) as u32;
+                (prefix >> 6, low..low + 1)
             } else {
+                let low = ((prefix & 7) * 8) as u32;
+                (prefix >> 3, low..low + 8)
+            };
+            let cubes = self.cube_index.cubes(group, low);
+            return if cubes.is_empty() {
                 0..0
+            } else {
+                self.cell_starts[cubes.start] as usize..self.cell_starts[cubes.end] as usize
             };
         }
         let shift = 3 * level;
@@ -505,47 +597,39 @@ impl CellGrid {
     }
 
     /// The non-empty nodes of `level` in the 3 × 3 × 3 block around node
-    /// `centre` (node coordinates), the centre first.
+    /// `centre` (node coordinates), the centre first, then the nodes
+    /// sharing a face with it, an edge, a corner ([`BLOCK_OFFSETS`]: nearer
+    /// points first, fewer insertions into the k nearest).
     fn block(&self, level: u32, centre: [u64; 3], nodes: &mut Vec<BlockNode>) {
         nodes.clear();
-        let span = [0, 1, 2].map(|a| self.cells[a].div_ceil(1 << level));
         let node_m = self.cell_m * (1u64 << level) as f64;
-        // Each axis's coordinates in the block, their interleaved bits and
-        // box faces (metres, widened by the slack): 9 spreads, not 81.
+        // Each axis's coordinates at offsets −1, 0, +1 (`None` beyond the
+        // grid), their interleaved bits and box faces (metres, widened by
+        // the slack): 9 spreads, not 81.
         let axis = |a: usize| {
-            let mut out = [(0u64, 0u64, 0.0f64, 0.0f64); 3];
-            let mut n = 0;
-            for c in centre[a].saturating_sub(1)..=(centre[a] + 1).min(span[a] - 1) {
+            let span = self.cells[a].div_ceil(1 << level);
+            [-1i64, 0, 1].map(|d| {
+                let c = centre[a].checked_add_signed(d).filter(|&c| c < span)?;
                 let lo = self.origin[a] + c as f64 * node_m - self.slack_m;
-                out[n] = (c, spread(c) << a, lo, lo + node_m + 2.0 * self.slack_m);
-                n += 1;
-            }
-            (out, n)
+                Some((spread(c) << a, lo, lo + node_m + 2.0 * self.slack_m))
+            })
         };
-        let (xs, nx) = axis(0);
-        let (ys, ny) = axis(1);
-        let (zs, nz) = axis(2);
-        let centre_at = nodes.len();
-        for z in &zs[..nz] {
-            for y in &ys[..ny] {
-                for x in &xs[..nx] {
-                    let points = self.node(level, x.1 | y.1 | z.1);
-                    if !points.is_empty() {
-                        nodes.push(BlockNode {
-                            points,
-                            corner: [x.0, y.0, z.0],
-                            lo: [x.2, y.2, z.2],
-                            hi: [x.3, y.3, z.3],
-                        });
-                    }
-                }
+        let axes = [axis(0), axis(1), axis(2)];
+        for offset in BLOCK_OFFSETS {
+            let (Some(x), Some(y), Some(z)) =
+                (axes[0][offset[0]], axes[1][offset[1]], axes[2][offset[2]])
+            else {
+                continue;
+            };
+            let points = self.node(level, x.0 | y.0 | z.0);
+            if !points.is_empty() {
+                nodes.push(BlockNode {
+                    points,
+                    lo: [x.1, y.1, z.1],
+                    hi: [x.2, y.2, z.2],
+                });
             }
         }
-        // The centre first: it fills the k nearest soonest; then the nodes
-        // sharing a face with it, an edge, a corner (nearer points first:
-        // fewer insertions into the k nearest).
-        let rank = |n: &BlockNode| (0..3).map(|a| n.corner[a].abs_diff(centre[a])).sum::<u64>();
-        nodes[centre_at..].sort_unstable_by_key(rank);
     }
 
     /// Squared distance from `q` to the box of the node of `level` at node
@@ -567,45 +651,39 @@ impl CellGrid {
         self.box_distance2(level, demorton(prefix), q)
     }
 
-    /// Best-first descent of the octree from node (`level`, `prefix`) over
-    /// its sorted points `range`, skipping sorted point `skip`.
-    fn descend(
-        &self,
-        q: &[f64; 3],
-        skip: usize,
-        level: u32,
-        prefix: u64,
-        range: std::ops::Range<usize>,
-        nearest: &mut Nearest,
-    ) {
-        if level == 0 || range.len() <= LEAF_POINTS {
-            for i in range {
-                if i != skip {
-                    nearest.offer(squared_distance(q, &self.positions[i]));
-                }
-            }
-            return;
-        }
-        let shift = 3 * (level - 1);
-        let mut children: [(f64, u64, usize, usize); 8] = [(0.0, 0, 0, 0); 8];
-        let mut n = 0;
-        let mut lo = range.start;
-        for child in 0..8 {
-            let cp = prefix << 3 | child;
-            let hi = lo + self.keys[lo..range.end].partition_point(|&k| k >> shift <= cp);
-            if hi > lo {
-                children[n] = (self.node_distance2(level - 1, cp, q), cp, lo, hi);
-                n += 1;
-            }
-            lo = hi;
-        }
-        let children = &mut children[..n];
-        children.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-        for &(d2, cp, lo, hi) in children.iter() {
-            if d2 > nearest.bound() {
+    /// Best-first search of the octree for the k nearest of `q` but sorted
+    /// point `skip`: the nodes are opened nearest box first (a heap of the
+    /// nodes met, by squared box distance), until the nearest unopened box
+    /// is farther than the k-th distance found. `heap` is scratch space.
+    fn descend(&self, q: &[f64; 3], skip: usize, heap: &mut OpenNodes, nearest: &mut Nearest) {
+        heap.clear();
+        // Squared distances are ≥ 0: their bits order as the values do.
+        heap.push(Reverse((0, self.top_level, 0, 0, self.positions.len())));
+        while let Some(Reverse((d2_bits, level, prefix, lo, hi))) = heap.pop() {
+            if f64::from_bits(d2_bits) > nearest.bound() {
                 break;
             }
-            self.descend(q, skip, level - 1, cp, lo..hi, nearest);
+            if level == 0 || hi - lo <= LEAF_POINTS {
+                for i in lo..hi {
+                    if i != skip {
+                        nearest.offer(squared_distance(q, &self.positions[i]));
+                    }
+                }
+                continue;
+            }
+            let shift = 3 * (level - 1);
+            let mut start = lo;
+            for child in 0..8 {
+                let cp = prefix << 3 | child;
+                let end = start + self.keys[start..hi].partition_point(|&k| k >> shift <= cp);
+                if end > start {
+                    let d2 = self.node_distance2(level - 1, cp, q);
+                    if d2 <= nearest.bound() {
+                        heap.push(Reverse((d2.to_bits(), level - 1, cp, start, end)));
+                    }
+                }
+                start = end;
+            }
         }
     }
 
@@ -652,9 +730,11 @@ impl CellGrid {
                     Vec::with_capacity(27),
                     Vec::with_capacity(27),
                     Candidates::default(),
+                    f64::INFINITY,
+                    BinaryHeap::new(),
                 )
             },
-            |(nearest, block, wide_block, radius_block, candidates), (start, out)| {
+            |(nearest, block, wide_block, radius_block, candidates, hint2, heap), (start, out)| {
                 if !self.original[start..start + out.len()]
                     .iter()
                     .any(|&o| (o as usize) < queries)
@@ -688,8 +768,26 @@ impl CellGrid {
                     nearest.reset();
                     if k > 0 {
                         let clearance = self.clearance(0, cube, q);
-                        candidates.offer_within(q, at, clearance * clearance, nearest);
+                        let clearance2 = clearance * clearance;
+                        candidates.distances(q, at);
+                        // First only the candidates within a guess of the
+                        // k-th distance (from the query before): when k of
+                        // them are, they are the k nearest of all, and
+                        // nearer than the clearance; else all within it.
+                        let guess2 = *hint2 * HINT_FACTOR;
+                        if guess2 < clearance2 {
+                            candidates.offer_within(guess2, nearest);
+                            if !nearest.full() {
+                                nearest.reset();
+                                candidates.offer_within(clearance2, nearest);
+                            }
+                        } else {
+                            candidates.offer_within(clearance2, nearest);
+                        }
                         let mut proven = nearest.proven(clearance);
+                        if proven {
+                            *hint2 = nearest.bound();
+                        }
                         if !proven && self.top_level >= 1 {
                             if !wide_ready {
                                 self.block(1, wide, wide_block);
@@ -701,8 +799,7 @@ impl CellGrid {
                         }
                         if !proven {
                             nearest.reset();
-                            let all = 0..self.positions.len();
-                            self.descend(q, j, self.top_level, 0, all, nearest);
+                            self.descend(q, j, heap, nearest);
                         }
                     }
                     let within = match radius {
