@@ -176,18 +176,27 @@ struct Candidates {
 impl Candidates {
     /// Gathers the points of `nodes`, in order.
     fn gather(&mut self, positions: &[[f64; 3]], nodes: &[BlockNode]) {
-        self.x.clear();
-        self.y.clear();
-        self.z.clear();
-        for node in nodes {
-            for p in &positions[node.points.clone()] {
-                self.x.push(p[0]);
-                self.y.push(p[1]);
-                self.z.push(p[2]);
-            }
+        let n = nodes.iter().map(|node| node.points.len()).sum();
+        for column in [
+            &mut self.x,
+            &mut self.y,
+            &mut self.z,
+            &mut self.d2,
+            &mut self.within,
+        ] {
+            column.resize(n, 0.0);
         }
-        self.d2.resize(self.x.len(), 0.0);
-        self.within.resize(self.x.len(), 0.0);
+        let columns = self
+            .x
+            .iter_mut()
+            .zip(self.y.iter_mut())
+            .zip(self.z.iter_mut());
+        let points = nodes
+            .iter()
+            .flat_map(|node| positions.get(node.points.clone()).unwrap_or(&[]));
+        for (((x, y), z), p) in columns.zip(points) {
+            (*x, *y, *z) = (p[0], p[1], p[2]);
+        }
     }
 
     /// Computes the squared distance of every candidate to `q` (m²), as
@@ -344,34 +353,84 @@ impl CubeIndex {
     }
 }
 
-/// Sorts `(key, index)` pairs by key, then index, when they come in
-/// increasing index order (as `sort_unstable` of the pairs would): a least
-/// significant digit radix sort (stable passes of 11 bits) over the bits
-/// the keys use.
-pub(crate) fn radix_sort(pairs: &mut Vec<(u64, u32)>) {
+/// A least significant digit radix sort of `items` by the bits `bits` of
+/// `key(item)` (stable passes of 11 bits; the histograms of all passes
+/// counted in one read, passes whose digit is the same for all skipped).
+fn lsd_sort<T: Copy + Default>(
+    items: &mut Vec<T>,
+    bits: std::ops::Range<u32>,
+    key: impl Fn(&T) -> u64,
+) {
     const DIGIT: u32 = 11;
-    let used = pairs.iter().fold(0, |m, e| m | e.0);
-    let bits = 64 - used.leading_zeros();
-    let mut out = vec![(0u64, 0u32); pairs.len()];
-    let mut shift = 0;
-    while shift < bits {
-        let digit = |e: &(u64, u32)| ((e.0 >> shift) & ((1 << DIGIT) - 1)) as usize;
-        let mut starts = vec![0usize; 1 << DIGIT];
-        for e in pairs.iter() {
-            starts[digit(e)] += 1;
+    const PASSES: usize = 64usize.div_ceil(DIGIT as usize);
+    let passes = (bits.end.saturating_sub(bits.start) as usize).div_ceil(DIGIT as usize);
+    let passes = passes.min(PASSES);
+    if passes == 0 || items.len() < 2 {
+        return;
+    }
+    let digit = |v: u64, pass: usize| {
+        let shift = bits.start + pass as u32 * DIGIT;
+        ((v >> shift) & ((1 << DIGIT) - 1)) as usize
+    };
+    let mut counts = vec![[0usize; 1 << DIGIT]; passes];
+    for e in items.iter() {
+        let v = key(e);
+        for (pass, c) in counts.iter_mut().enumerate() {
+            c[digit(v, pass)] += 1;
+        }
+    }
+    let mut out = vec![T::default(); items.len()];
+    for (pass, starts) in counts.iter_mut().enumerate() {
+        if starts.contains(&items.len()) {
+            continue;
         }
         let mut sum = 0;
         for s in starts.iter_mut() {
             (*s, sum) = (sum, sum + *s);
         }
-        for e in pairs.iter() {
-            let d = digit(e);
+        for e in items.iter() {
+            let d = digit(key(e), pass);
             out[starts[d]] = *e;
             starts[d] += 1;
         }
-        std::mem::swap(pairs, &mut out);
-        shift += DIGIT;
+        std::mem::swap(items, &mut out);
     }
+}
+
+/// The pairs `(key(i), i)` for `i` in `0..n` sorted by key, then `i` (as
+/// `sort_unstable` of the pairs would), every key below `2^key_bits`: a
+/// radix sort over the key bits, of the key and index packed in one u64
+/// when both fit (half the bytes moved), else of the pairs.
+pub(crate) fn sort_keys(
+    n: usize,
+    key_bits: u32,
+    key: impl Fn(usize) -> u64 + Sync + Send,
+) -> Vec<(u64, u32)> {
+    debug_assert!(n as u64 <= u64::from(u32::MAX) + 1);
+    let key_bits = key_bits.min(64);
+    let index_bits = usize::BITS - n.saturating_sub(1).leading_zeros();
+    if key_bits + index_bits <= 64 && index_bits < 64 {
+        let mut packed: Vec<u64> = (0..n)
+            .into_par_iter()
+            .map(|i| key(i).checked_shl(index_bits).unwrap_or(0) | i as u64)
+            .collect();
+        lsd_sort(&mut packed, index_bits..index_bits + key_bits, |&v| v);
+        let mask = (1u64 << index_bits) - 1;
+        packed
+            .into_par_iter()
+            .map(|v| (v.checked_shr(index_bits).unwrap_or(0), (v & mask) as u32))
+            .collect()
+    } else {
+        let mut pairs: Vec<(u64, u32)> =
+            (0..n).into_par_iter().map(|i| (key(i), i as u32)).collect();
+        lsd_sort(&mut pairs, 0..key_bits, |e| e.0);
+        pairs
+    }
+}
+
+/// Bits needed to write `v`.
+pub(crate) fn bit_length(v: u64) -> u32 {
+    64 - v.leading_zeros()
 }
 
 fn squared_distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
@@ -488,16 +547,11 @@ impl CellGrid {
         let cube = |p: &[f64; 3]| {
             [0, 1, 2].map(|a| (((p[a] - origin[a]) / cell_m).max(0.0) as u64).min(limit as u64))
         };
-        let mut order: Vec<(u64, u32)> = points
-            .par_iter()
-            .enumerate()
-            .map(|(i, p)| (morton(cube(p)), i as u32))
-            .collect();
-        radix_sort(&mut order);
-        let highest = points
-            .par_iter()
-            .map(cube)
-            .reduce(|| [0; 3], |a, b| [0, 1, 2].map(|i| a[i].max(b[i])));
+        // The cube coordinates grow with the position: the highest are those
+        // of the maximum, origin + extent.
+        let highest = extent.map(|e| ((e / cell_m).max(0.0) as u64).min(limit as u64));
+        let axis_bits = bit_length(highest[0].max(highest[1]).max(highest[2]));
+        let order = sort_keys(points.len(), 3 * axis_bits, |i| morton(cube(&points[i])));
         let cells = highest.map(|c| c + 1);
         let widest_cells = cells[0].max(cells[1]).max(cells[2]);
         let top_level = 64 - (widest_cells - 1).leading_zeros();
@@ -845,25 +899,31 @@ mod tests {
     }
 
     #[test]
-    fn radix_sort_orders_pairs_as_the_comparison_sort() {
-        // Keys of 63 bits (all digits used), of 20 bits with many equal
-        // keys (the index breaks ties), all zero, and none.
+    fn sort_keys_orders_pairs_as_the_comparison_sort() {
+        // Keys of 63 bits (all digits used; the pairs sorted), of 20 bits
+        // with many equal keys (the index breaks ties; packed in one u64),
+        // with the low digits all equal (passes skipped), all zero, and none.
         for (n, mask) in [
             (50_000, u64::MAX >> 1),
             (50_000, (1 << 20) - 1),
+            (20_000, 0xfff << 22),
             (5_000, 0xff),
             (100, 0),
+            (1, 0xff),
             (0, 0),
         ] {
-            let mut pairs: Vec<(u64, u32)> = values(n, n as u64 ^ mask)
+            let keys: Vec<u64> = values(n, n as u64 ^ mask)
                 .into_iter()
-                .enumerate()
-                .map(|(i, v)| (v & mask, i as u32))
+                .map(|v| v & mask)
                 .collect();
-            let mut want = pairs.clone();
+            let mut want: Vec<(u64, u32)> = keys
+                .iter()
+                .enumerate()
+                .map(|(i, &k)| (k, i as u32))
+                .collect();
             want.sort_unstable();
-            radix_sort(&mut pairs);
-            assert_eq!(pairs, want, "{n} keys & {mask:#x}");
+            let got = sort_keys(n, bit_length(mask), |i| keys[i]);
+            assert_eq!(got, want, "{n} keys & {mask:#x}");
         }
     }
 

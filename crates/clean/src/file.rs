@@ -142,11 +142,12 @@ impl Grid {
 
     fn cell(&self, p: &[f64; 3]) -> [usize; 2] {
         [0, 1].map(|a| {
-            let c = ((p[a] - self.origin[a]) / self.tile_m).floor();
-            if c.is_nan() || c < 0.0 {
-                0
-            } else {
+            // Truncation is the floor of what is ≥ 0 (NaN and < 0: tile 0).
+            let c = (p[a] - self.origin[a]) / self.tile_m;
+            if c >= 0.0 {
                 (c as usize).min(self.n[a] - 1)
+            } else {
+                0
             }
         })
     }

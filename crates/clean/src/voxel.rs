@@ -5,9 +5,17 @@ use rayon::prelude::*;
 
 use crate::config::{VoxelConfig, VoxelMode};
 
-/// The integer cube of a point.
+/// The integer cube of a point (`floor(c / size)` per axis, saturated).
 pub fn voxel_key(p: &[f64; 3], size_m: f64) -> [i64; 3] {
-    p.map(|c| (c / size_m).floor() as i64)
+    p.map(|c| floor_i64(c / size_m))
+}
+
+/// `v.floor() as i64` (saturating, NaN to 0) without the call to `floor`
+/// (no rounding instruction in the baseline x86-64 target): truncation,
+/// one less when that rounded up.
+fn floor_i64(v: f64) -> i64 {
+    let t = v as i64;
+    if t as f64 > v { t.saturating_sub(1) } else { t }
 }
 
 /// The point standing for one voxel: its index, and for
@@ -111,16 +119,12 @@ pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPic
     // One pick per run of equal voxels, the runs in parallel.
     let picks: Vec<VoxelPick> = if packable {
         let (s1, s2) = (width[0], width[0] + width[1]);
-        let mut packed: Vec<(u64, u32)> = keys
-            .par_iter()
-            .enumerate()
-            .map(|(at, k)| {
-                let d = [0, 1, 2].map(|a| (k[a] - lowest[a]) as u64);
-                (d[0] | d[1] << s1 | d[2] << s2, at as u32)
-            })
-            .collect();
+        let packed = crate::cell_grid::sort_keys(keys.len(), width.iter().sum(), |at| {
+            let k = &keys[at];
+            let d = [0, 1, 2].map(|a| (k[a] - lowest[a]) as u64);
+            d[0] | d[1] << s1 | d[2] << s2
+        });
         drop(keys);
-        crate::cell_grid::radix_sort(&mut packed);
         packed
             .par_chunk_by(|a, b| a.0 == b.0)
             .map(|run| pick(points, config, run.len(), |j| run[j].1 as usize))
@@ -143,12 +147,11 @@ pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPic
         picks.par_sort_unstable_by_key(|p| p.index);
         return picks;
     }
-    let mut order: Vec<(u64, u32)> = picks
-        .par_iter()
-        .enumerate()
-        .map(|(at, p)| (p.index, at as u32))
-        .collect();
-    crate::cell_grid::radix_sort(&mut order);
+    let highest = picks.par_iter().map(|p| p.index).max().unwrap_or(0);
+    let order =
+        crate::cell_grid::sort_keys(picks.len(), crate::cell_grid::bit_length(highest), |at| {
+            picks[at].index
+        });
     order
         .into_par_iter()
         .map(|(_, at)| picks[at as usize])
@@ -208,6 +211,42 @@ mod tests {
             .collect();
         picks.sort_by_key(|p| p.index);
         picks
+    }
+
+    #[test]
+    fn floor_i64_is_the_saturated_floor() {
+        let edges = [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            -1.0,
+            1.0 - f64::EPSILON,
+            -1.0 + f64::EPSILON / 2.0,
+            2.5e15 + 0.5,
+            -2.5e15 - 0.5,
+            2f64.powi(53) + 2.0,
+            2f64.powi(63),
+            -(2f64.powi(63)),
+            2f64.powi(63) - 1024.0,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+        ];
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let random = (0..10_000).map(|_| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            f64::from_bits(state)
+        });
+        for v in edges.into_iter().chain(random) {
+            assert_eq!(floor_i64(v), v.floor() as i64, "{v:e}");
+        }
     }
 
     #[test]
