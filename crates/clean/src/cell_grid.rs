@@ -143,6 +143,41 @@ impl Nearest {
         }
     }
 
+    /// Offers each of `d2s` (m²) as [`Nearest::offer`] does, without a
+    /// branch on the values: each is merged into the sorted k by a
+    /// min/max per slot (slot i keeps the smaller of itself and the larger
+    /// of the slot before and the value), so that no insertion is
+    /// mispredicted; ∞ changes nothing.
+    fn offer_all(&mut self, d2s: &[f64]) {
+        #[inline(always)]
+        fn merge<const K: usize>(a: &mut [f64; K], d2s: &[f64]) {
+            for &d in d2s {
+                let old = *a;
+                for i in 1..K {
+                    let shifted = if old[i - 1] > d { old[i - 1] } else { d };
+                    a[i] = if shifted < old[i] { shifted } else { old[i] };
+                }
+                if d < old[0] {
+                    a[0] = d;
+                }
+            }
+        }
+        match self.d2.len() {
+            8 => {
+                if let Ok(a) = <&mut [f64; 8]>::try_from(&mut self.d2[..]) {
+                    merge(a, d2s);
+                }
+            }
+            _ => {
+                for &d in d2s {
+                    self.offer(d);
+                }
+                return;
+            }
+        }
+        self.filled = self.d2.iter().filter(|d| **d < f64::INFINITY).count();
+    }
+
     #[inline]
     fn offer(&mut self, d2: f64) {
         if d2 >= self.bound() {
@@ -228,9 +263,7 @@ impl Candidates {
             within[m] = d;
             m += usize::from(d <= bound2);
         }
-        for &d in &within[..m] {
-            nearest.offer(d);
-        }
+        nearest.offer_all(&within[..m]);
     }
 }
 
