@@ -147,7 +147,8 @@ impl Nearest {
     /// branch on the values: each is merged into the sorted k by a
     /// min/max per slot (slot i keeps the smaller of itself and the larger
     /// of the slot before and the value), so that no insertion is
-    /// mispredicted; ∞ changes nothing.
+    /// mispredicted; ∞ changes nothing. For the usual k (4 to 16), else one
+    /// by one.
     fn offer_all(&mut self, d2s: &[f64]) {
         #[inline(always)]
         fn merge<const K: usize>(a: &mut [f64; K], d2s: &[f64]) {
@@ -162,19 +163,24 @@ impl Nearest {
                 }
             }
         }
-        match self.d2.len() {
-            8 => {
-                if let Ok(a) = <&mut [f64; 8]>::try_from(&mut self.d2[..]) {
-                    merge(a, d2s);
+        macro_rules! merge_k {
+            ($($k:literal),*) => {
+                match self.d2.len() {
+                    $($k => {
+                        if let Ok(a) = <&mut [f64; $k]>::try_from(&mut self.d2[..]) {
+                            merge(a, d2s);
+                        }
+                    })*
+                    _ => {
+                        for &d in d2s {
+                            self.offer(d);
+                        }
+                        return;
+                    }
                 }
-            }
-            _ => {
-                for &d in d2s {
-                    self.offer(d);
-                }
-                return;
-            }
+            };
         }
+        merge_k!(4, 5, 6, 8, 10, 12, 16);
         self.filled = self.d2.iter().filter(|d| **d < f64::INFINITY).count();
     }
 

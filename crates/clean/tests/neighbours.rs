@@ -110,7 +110,7 @@ fn lidar_cloud() -> Vec<[f64; 3]> {
 #[test]
 fn k_nearest_equal_brute_force_on_a_random_cloud_with_ties() {
     let pts = random_cloud(3000);
-    for k in [1, 8, 30] {
+    for k in [1, 5, 8, 30] {
         assert_exact("random", &pts, pts.len(), k, 0.15);
     }
 }
