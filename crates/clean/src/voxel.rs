@@ -29,19 +29,20 @@ pub struct VoxelPick {
 }
 
 /// The pick of one voxel whose `len` points are `points[at(0..len)]`, in
-/// input order.
+/// input order, and the position in `points` of the point picked.
 fn pick(
     points: &[(u64, [f64; 3])],
     config: VoxelConfig,
     len: usize,
     at: impl Fn(usize) -> usize,
-) -> VoxelPick {
+) -> (usize, VoxelPick) {
     let first = points[at(0)].0;
     if config.mode == VoxelMode::First {
-        return VoxelPick {
+        let pick = VoxelPick {
             index: first,
             centroid: None,
         };
+        return (at(0), pick);
     }
     let mut sum = [0.0; 3];
     for j in 0..len {
@@ -51,24 +52,26 @@ fn pick(
     }
     let centroid = sum.map(|s| s / len as f64);
     if config.mode == VoxelMode::Centroid {
-        return VoxelPick {
+        let pick = VoxelPick {
             index: first,
             centroid: Some(centroid),
         };
+        return (at(0), pick);
     }
     // The point nearest the centroid, the first of equals.
-    let mut best = (first, f64::INFINITY);
+    let mut best = (at(0), f64::INFINITY);
     for j in 0..len {
-        let (index, p) = points[at(j)];
+        let p = points[at(j)].1;
         let d = (0..3).map(|a| (p[a] - centroid[a]).powi(2)).sum::<f64>();
         if d < best.1 {
-            best = (index, d);
+            best = (at(j), d);
         }
     }
-    VoxelPick {
-        index: best.0,
+    let pick = VoxelPick {
+        index: points[best.0].0,
         centroid: None,
-    }
+    };
+    (best.0, pick)
 }
 
 /// Picks one point per voxel among `points` (index, position), which must
@@ -87,15 +90,13 @@ pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPic
     // run, in input order (radix sort; no hashing). The voxel is packed
     // relative to the lowest voxel in as many bits per axis as the points
     // span when that fits 63 bits (a tile always does), else kept whole.
-    let keys: Vec<[i64; 3]> = points
-        .par_iter()
-        .map(|(_, p)| voxel_key(p, config.size_m))
-        .collect();
-    let (lowest, highest) = keys
-        .par_iter()
+    let key = |at: usize| voxel_key(&points[at].1, config.size_m);
+    let (lowest, highest) = (0..points.len())
+        .into_par_iter()
         .fold(
             || ([i64::MAX; 3], [i64::MIN; 3]),
-            |(lo, hi), k| {
+            |(lo, hi), at| {
+                let k = key(at);
                 (
                     [0, 1, 2].map(|a| lo[a].min(k[a])),
                     [0, 1, 2].map(|a| hi[a].max(k[a])),
@@ -116,24 +117,23 @@ pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPic
         128 - span.leading_zeros()
     });
     let packable = points.len() <= u32::MAX as usize && width.iter().sum::<u32>() <= 63;
-    // One pick per run of equal voxels, the runs in parallel.
-    let picks: Vec<VoxelPick> = if packable {
+    // One pick per run of equal voxels, the runs in parallel, with the
+    // position of the point picked.
+    let picks: Vec<(usize, VoxelPick)> = if packable {
         let (s1, s2) = (width[0], width[0] + width[1]);
-        let packed = crate::cell_grid::sort_keys(keys.len(), width.iter().sum(), |at| {
-            let k = &keys[at];
+        let packed = crate::cell_grid::sort_keys(points.len(), width.iter().sum(), |at| {
+            let k = key(at);
             let d = [0, 1, 2].map(|a| (k[a] - lowest[a]) as u64);
             d[0] | d[1] << s1 | d[2] << s2
         });
-        drop(keys);
         packed
             .par_chunk_by(|a, b| a.0 == b.0)
             .map(|run| pick(points, config, run.len(), |j| run[j].1 as usize))
             .collect()
     } else {
-        let mut whole: Vec<([i64; 3], usize)> = keys
+        let mut whole: Vec<([i64; 3], usize)> = (0..points.len())
             .into_par_iter()
-            .enumerate()
-            .map(|(at, k)| (k, at))
+            .map(|at| (key(at), at))
             .collect();
         whole.par_sort_unstable();
         whole
@@ -141,20 +141,21 @@ pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPic
             .map(|run| pick(points, config, run.len(), |j| run[j].1))
             .collect()
     };
-    // In index order (indices are distinct: the radix sort's order).
-    if picks.len() > u32::MAX as usize {
-        let mut picks = picks;
+    // In index order, which is the order of the positions (the points come
+    // in index order): each position marked with its pick's number.
+    if points.len() > u32::MAX as usize {
+        let mut picks: Vec<VoxelPick> = picks.into_iter().map(|(_, p)| p).collect();
         picks.par_sort_unstable_by_key(|p| p.index);
         return picks;
     }
-    let highest = picks.par_iter().map(|p| p.index).max().unwrap_or(0);
-    let order =
-        crate::cell_grid::sort_keys(picks.len(), crate::cell_grid::bit_length(highest), |at| {
-            picks[at].index
-        });
-    order
+    let mut number = vec![u32::MAX; points.len()];
+    for (n, &(at, _)) in picks.iter().enumerate() {
+        number[at] = n as u32;
+    }
+    number
         .into_par_iter()
-        .map(|(_, at)| picks[at as usize])
+        .filter(|&n| n != u32::MAX)
+        .map(|n| picks[n as usize].1)
         .collect()
 }
 
