@@ -22,7 +22,11 @@
 //! 3. **Threshold**: mean + n·σ of the mean distances of all points, summed
 //!    in file order (the same sum as in memory).
 //! 4. **Voxels**: tiles are aligned on the voxel grid, so each voxel lies in
-//!    one tile; as many tiles as threads are decimated at a time.
+//!    one tile; as many tiles as threads are decimated at a time. In
+//!    `first` mode with a neighbour filter, each tile's points were written
+//!    in voxel order (8 bytes a point) while its window was built, and this
+//!    stage only walks that order: the first point of each voxel still
+//!    kept stays, the others are decimated.
 //! 5. **Write**: the input is read again and the kept points (and with
 //!    `--classify` the noise, re-classed) written in their original order.
 //!
@@ -31,7 +35,8 @@
 //! slabs (about 80 bytes per point each, with the staged records), plus
 //! 1 byte per point of the cloud (verdict), 4 more with the statistical
 //! filter (mean distance), and one entry per voxel in centroid mode. Disk:
-//! 32 bytes per spilled point, plus the margins' copies.
+//! 32 bytes per spilled point, plus the margins' copies (and 8 per point of
+//! the voxel order, see 4).
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -47,13 +52,14 @@ use inspect::{CloudReader, Dimension};
 use rayon::prelude::*;
 
 use crate::cell_grid::CellGrid;
+use crate::config::VoxelMode;
 use crate::config::{FilterConfig, NoiseAction};
 use crate::error::{Error, Result};
 use crate::ghost::GhostStream;
 use crate::memory::{Attributes, FilterOutcome, check_dimensions, finish_summary, select};
 use crate::neighbours::{WindowEdges, grid_answers, statistical_threshold};
 use crate::verdict::{FilterSummary, Verdict};
-use crate::voxel::{VoxelPick, decimate};
+use crate::voxel::{VoxelPick, decimate, voxel_key, voxel_runs};
 
 /// Points per slab read from the input.
 pub const SLAB_POINTS: usize = 262_144;
@@ -221,6 +227,10 @@ enum Part {
     Margin,
 }
 
+/// The flag of a voxel file's record that starts a voxel (indices are
+/// below 2^63).
+const VOXEL_START: u64 = 1 << 63;
+
 /// Bytes of one spilled point: index (u64), x, y, z (f64 metres), little-endian.
 const RECORD: usize = 32;
 
@@ -343,6 +353,78 @@ impl Spill {
         Ok(bytes)
     }
 
+    fn voxel_path(&self, tile: usize) -> PathBuf {
+        self.dir.path().join(format!("voxels-{tile}.bin"))
+    }
+
+    /// Writes the voxel file of a tile: the input indices of its points
+    /// `index` (positions `position`, metres, in increasing index order)
+    /// voxel by voxel (voxels of `size_m`), each voxel's in index order,
+    /// u64 little-endian, the top bit set on the first of each voxel.
+    fn write_voxels(
+        &self,
+        tile: usize,
+        index: &[u64],
+        position: &[[f64; 3]],
+        size_m: f64,
+    ) -> Result<()> {
+        let path = self.voxel_path(tile);
+        let Some((order, starts)) = voxel_runs(index.len(), |at| voxel_key(&position[at], size_m))
+        else {
+            return Err(Error::InvalidOption {
+                name: "tile",
+                message: format!("{} points in one tile, more than {}", index.len(), u32::MAX),
+            });
+        };
+        if index.last().is_some_and(|&i| i >= VOXEL_START) {
+            return Err(Error::InvalidOption {
+                name: "voxel",
+                message: format!("point index {} beyond 2^63", index[index.len() - 1]),
+            });
+        }
+        let mut bytes = vec![0u8; 8 * order.len()];
+        bytes
+            .par_chunks_exact_mut(8)
+            .zip(order.par_iter())
+            .for_each(|(b, &at)| b.copy_from_slice(&index[at as usize].to_le_bytes()));
+        for &s in &starts[..starts.len() - 1] {
+            let b = &mut bytes[8 * s as usize..8 * s as usize + 8];
+            let v = u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
+            b.copy_from_slice(&(v | VOXEL_START).to_le_bytes());
+        }
+        std::fs::write(&path, &bytes).map_err(|source| Error::Io { path, source })
+    }
+
+    /// First-mode voxel decimation of a tile from its voxel file: the
+    /// points that `keep` accepts but the first of each voxel (in index
+    /// order) that it accepts.
+    fn decimated(&self, tile: usize, keep: impl Fn(u64) -> bool) -> Result<Vec<u64>> {
+        let path = self.voxel_path(tile);
+        let bytes = match std::fs::read(&path) {
+            Ok(b) => b,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+            Err(source) => return Err(Error::Io { path, source }),
+        };
+        let mut out = Vec::new();
+        let mut picked = false;
+        for rec in bytes.chunks_exact(8) {
+            let v = u64::from_le_bytes([
+                rec[0], rec[1], rec[2], rec[3], rec[4], rec[5], rec[6], rec[7],
+            ]);
+            if v & VOXEL_START != 0 {
+                picked = false;
+            }
+            let i = v & !VOXEL_START;
+            if keep(i) {
+                if picked {
+                    out.push(i);
+                }
+                picked = true;
+            }
+        }
+        Ok(out)
+    }
+
     /// The (index, position) of a file's records for which `keep(index)`
     /// holds, in file order, decoded in parallel.
     fn points(
@@ -374,11 +456,15 @@ struct Window {
 
 /// Builds the window of tile `c` from its spill files, with the points whose
 /// verdict `in_set` accepts; `None` when the tile has none of its own.
+///
+/// With `first_voxels` (a voxel size, metres), the tile's own points are
+/// also written to its voxel file in voxel order ([`Spill::write_voxels`]).
 fn build_window(
     spill: &Spill,
     grid: &Grid,
     c: [usize; 2],
     in_set: &(dyn Fn(u64) -> bool + Sync),
+    first_voxels: Option<f64>,
 ) -> Result<Option<Window>> {
     let tile = grid.id(c);
     let own = spill.read(tile, Part::Own)?;
@@ -387,6 +473,9 @@ fn build_window(
     drop(own);
     if core_index.is_empty() {
         return Ok(None);
+    }
+    if let Some(size_m) = first_voxels {
+        spill.write_voxels(tile, &core_index, &window, size_m)?;
     }
     let margin = spill.read(tile, Part::Margin)?;
     window.par_extend(records(&margin).filter(|(i, _)| in_set(*i)).map(|(_, p)| p));
@@ -672,6 +761,14 @@ pub fn classify_file(
     }
     spill.close()?;
 
+    // First-mode voxels with the neighbour filters: each tile's points are
+    // written in voxel order while its window is built (they are in memory
+    // then, and the sort runs beside the answers of the window before),
+    // so that the voxel stage only reads that order.
+    let first_voxels = match config.voxel {
+        Some(v) if v.mode == VoxelMode::First && config.needs_neighbours() => Some(v.size_m),
+        _ => None,
+    };
     if config.needs_neighbours() {
         let mut mean_distance: Vec<f32> = if config.statistical.is_some() {
             vec![f32::NAN; verdicts.len()]
@@ -688,7 +785,7 @@ pub fn classify_file(
         let mut pending = {
             let verdicts = &verdicts;
             let keep = move |i: u64| verdicts.get(i as usize).is_some_and(|&v| in_set(v));
-            build_window(&spill, &grid, coords[0], &keep)?
+            build_window(&spill, &grid, coords[0], &keep, first_voxels)?
         };
         for (done, at) in (1..=coords.len() as u64).zip(1..) {
             let current = pending.take();
@@ -708,7 +805,7 @@ pub fn classify_file(
                         })
                     },
                     || match coords.get(at) {
-                        Some(&c) => build_window(&spill, &grid, c, &keep),
+                        Some(&c) => build_window(&spill, &grid, c, &keep, first_voxels),
                         None => Ok(None),
                     },
                 )
@@ -741,7 +838,23 @@ pub fn classify_file(
         }
     }
     let mut centroids = HashMap::new();
-    if let Some(vc) = config.voxel {
+    if first_voxels.is_some() {
+        let tiles: Vec<usize> = (0..grid.n[0] * grid.n[1]).collect();
+        for batch in tiles.chunks(rayon::current_num_threads().max(1)) {
+            let decided: Vec<Result<Vec<u64>>> = batch
+                .par_iter()
+                .with_max_len(1)
+                .map(|&tile| {
+                    spill.decimated(tile, |i| verdicts.get(i as usize) == Some(&Verdict::Keep))
+                })
+                .collect();
+            for d in decided {
+                for i in d? {
+                    verdicts[i as usize] = Verdict::Decimated;
+                }
+            }
+        }
+    } else if let Some(vc) = config.voxel {
         // As many tiles at a time as threads: each voxel lies in one tile,
         // so tiles are decided independently.
         let tiles: Vec<usize> = (0..grid.n[0] * grid.n[1]).collect();

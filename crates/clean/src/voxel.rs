@@ -74,24 +74,30 @@ fn pick(
     (best.0, pick)
 }
 
-/// Picks one point per voxel among `points` (index, position), which must
-/// come in increasing index order; every other point is decimated.
+/// The positions `0..n` of points grouped by voxel (`key(at)`): `order`
+/// holds them voxel by voxel, each voxel's in increasing position, and
+/// voxel `r` is `order[starts[r]..starts[r + 1]]` (voxels in key order).
+/// `None` beyond `u32::MAX` points.
 ///
 /// ```
-/// use clean::{VoxelConfig, VoxelMode, voxel::decimate};
-/// let pts = [(0, [0.1, 0.1, 0.1]), (1, [0.3, 0.3, 0.3]), (2, [1.5, 0.0, 0.0])];
-/// let picks = decimate(&pts, VoxelConfig { size_m: 1.0, mode: VoxelMode::Centroid });
-/// assert_eq!(picks.len(), 2);
-/// assert_eq!(picks[0].index, 0);
-/// assert!((picks[0].centroid.unwrap()[0] - 0.2).abs() < 1e-12);
+/// use clean::voxel::voxel_runs;
+/// let keys = [[1, 0, 0], [0, 0, 0], [1, 0, 0]];
+/// let (order, starts) = voxel_runs(3, |at| keys[at]).unwrap();
+/// assert_eq!(order, vec![1, 0, 2]);
+/// assert_eq!(starts, vec![0, 1, 3]);
 /// ```
-pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPick> {
-    // (voxel, position in `points`), sorted: each voxel's points form a
-    // run, in input order (radix sort; no hashing). The voxel is packed
-    // relative to the lowest voxel in as many bits per axis as the points
-    // span when that fits 63 bits (a tile always does), else kept whole.
-    let key = |at: usize| voxel_key(&points[at].1, config.size_m);
-    let (lowest, highest) = (0..points.len())
+pub fn voxel_runs(
+    n: usize,
+    key: impl Fn(usize) -> [i64; 3] + Sync + Send,
+) -> Option<(Vec<u32>, Vec<u32>)> {
+    if n > u32::MAX as usize {
+        return None;
+    }
+    // (voxel, position), sorted (radix sort; no hashing). The voxel is
+    // packed relative to the lowest voxel in as many bits per axis as the
+    // points span when that fits 63 bits (a tile always does), else kept
+    // whole.
+    let (lowest, highest) = (0..n)
         .into_par_iter()
         .fold(
             || ([i64::MAX; 3], [i64::MIN; 3]),
@@ -116,38 +122,72 @@ pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPic
         let span = (highest[a] as i128 - lowest[a] as i128).max(0) as u128;
         128 - span.leading_zeros()
     });
-    let packable = points.len() <= u32::MAX as usize && width.iter().sum::<u32>() <= 63;
-    // One pick per run of equal voxels, the runs in parallel, with the
-    // position of the point picked.
-    let picks: Vec<(usize, VoxelPick)> = if packable {
+    let (order, mut starts): (Vec<u32>, Vec<u32>) = if width.iter().sum::<u32>() <= 63 {
         let (s1, s2) = (width[0], width[0] + width[1]);
-        let packed = crate::cell_grid::sort_keys(points.len(), width.iter().sum(), |at| {
+        let packed = crate::cell_grid::sort_keys(n, width.iter().sum(), |at| {
             let k = key(at);
             let d = [0, 1, 2].map(|a| (k[a] - lowest[a]) as u64);
             d[0] | d[1] << s1 | d[2] << s2
         });
-        packed
-            .par_chunk_by(|a, b| a.0 == b.0)
-            .map(|run| pick(points, config, run.len(), |j| run[j].1 as usize))
-            .collect()
+        let starts = (0..n as u32)
+            .into_par_iter()
+            .filter(|&j| j == 0 || packed[j as usize - 1].0 != packed[j as usize].0)
+            .collect();
+        (packed.into_par_iter().map(|(_, at)| at).collect(), starts)
     } else {
+        let mut whole: Vec<([i64; 3], u32)> = (0..n)
+            .into_par_iter()
+            .map(|at| (key(at), at as u32))
+            .collect();
+        whole.par_sort_unstable();
+        let starts = (0..n as u32)
+            .into_par_iter()
+            .filter(|&j| j == 0 || whole[j as usize - 1].0 != whole[j as usize].0)
+            .collect();
+        (whole.into_par_iter().map(|(_, at)| at).collect(), starts)
+    };
+    starts.push(n as u32);
+    Some((order, starts))
+}
+
+/// Picks one point per voxel among `points` (index, position), which must
+/// come in increasing index order; every other point is decimated.
+///
+/// ```
+/// use clean::{VoxelConfig, VoxelMode, voxel::decimate};
+/// let pts = [(0, [0.1, 0.1, 0.1]), (1, [0.3, 0.3, 0.3]), (2, [1.5, 0.0, 0.0])];
+/// let picks = decimate(&pts, VoxelConfig { size_m: 1.0, mode: VoxelMode::Centroid });
+/// assert_eq!(picks.len(), 2);
+/// assert_eq!(picks[0].index, 0);
+/// assert!((picks[0].centroid.unwrap()[0] - 0.2).abs() < 1e-12);
+/// ```
+pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPick> {
+    let key = |at: usize| voxel_key(&points[at].1, config.size_m);
+    let Some((order, starts)) = voxel_runs(points.len(), key) else {
+        // Beyond u32 positions: the voxels whole, sorted by comparison.
         let mut whole: Vec<([i64; 3], usize)> = (0..points.len())
             .into_par_iter()
             .map(|at| (key(at), at))
             .collect();
         whole.par_sort_unstable();
-        whole
+        let mut picks: Vec<VoxelPick> = whole
             .par_chunk_by(|a, b| a.0 == b.0)
-            .map(|run| pick(points, config, run.len(), |j| run[j].1))
-            .collect()
-    };
-    // In index order, which is the order of the positions (the points come
-    // in index order): each position marked with its pick's number.
-    if points.len() > u32::MAX as usize {
-        let mut picks: Vec<VoxelPick> = picks.into_iter().map(|(_, p)| p).collect();
+            .map(|run| pick(points, config, run.len(), |j| run[j].1).1)
+            .collect();
         picks.par_sort_unstable_by_key(|p| p.index);
         return picks;
-    }
+    };
+    // One pick per voxel, the voxels in parallel, with the position of
+    // the point picked.
+    let picks: Vec<(usize, VoxelPick)> = starts
+        .par_windows(2)
+        .map(|w| {
+            let run = &order[w[0] as usize..w[1] as usize];
+            pick(points, config, run.len(), |j| run[j] as usize)
+        })
+        .collect();
+    // In index order, which is the order of the positions (the points come
+    // in index order): each position marked with its pick's number.
     let mut number = vec![u32::MAX; points.len()];
     for (n, &(at, _)) in picks.iter().enumerate() {
         number[at] = n as u32;
