@@ -689,6 +689,61 @@ impl CellGrid {
         (clearance - self.slack_m).max(0.0)
     }
 
+    /// [`CellGrid::block`] of cubes (level 0): the 27 cubes lie in at most
+    /// 8 groups of the cube index, each looked up once; a cube is then a
+    /// bit of its group's mask.
+    fn cube_block(&self, centre: [u64; 3], nodes: &mut Vec<BlockNode>) {
+        nodes.clear();
+        let cell_m = self.cell_m;
+        let group0 = centre.map(|c| c >> 2);
+        // Each axis's cubes at offsets −1, 0, +1 (`None` beyond the grid):
+        // their group's offset from the centre's (0, 1, 2 for −1, 0, +1),
+        // the interleaved bits of their place in the group, and their box
+        // faces (metres, widened by the slack).
+        let axis = |a: usize| {
+            [-1i64, 0, 1].map(|d| {
+                let c = centre[a]
+                    .checked_add_signed(d)
+                    .filter(|&c| c < self.cells[a])?;
+                let group = ((c >> 2) + 1 - group0[a]) as usize;
+                let lo = self.origin[a] + c as f64 * cell_m - self.slack_m;
+                Some((
+                    group,
+                    spread(c & 3) << a,
+                    lo,
+                    lo + cell_m + 2.0 * self.slack_m,
+                ))
+            })
+        };
+        let axes = [axis(0), axis(1), axis(2)];
+        let mut groups: [Option<Option<(u64, u32)>>; 27] = [None; 27];
+        for offset in BLOCK_OFFSETS {
+            let (Some(x), Some(y), Some(z)) =
+                (axes[0][offset[0]], axes[1][offset[1]], axes[2][offset[2]])
+            else {
+                continue;
+            };
+            let group = *groups[x.0 + 3 * y.0 + 9 * z.0].get_or_insert_with(|| {
+                let g = [x.0, y.0, z.0];
+                self.cube_index
+                    .group(morton([0, 1, 2].map(|a| group0[a] + g[a] as u64 - 1)))
+            });
+            let Some((occupied, first)) = group else {
+                continue;
+            };
+            let low = x.1 | y.1 | z.1;
+            if occupied >> low & 1 == 0 {
+                continue;
+            }
+            let at = (first + (occupied & ((1u64 << low) - 1)).count_ones()) as usize;
+            nodes.push(BlockNode {
+                points: self.cell_starts[at] as usize..self.cell_starts[at + 1] as usize,
+                lo: [x.2, y.2, z.2],
+                hi: [x.3, y.3, z.3],
+            });
+        }
+    }
+
     /// The non-empty nodes of `level` in the 3 × 3 × 3 block around node
     /// `centre` (node coordinates), the centre first, then the nodes
     /// sharing a face with it, an edge, a corner ([`BLOCK_OFFSETS`]: nearer
@@ -837,7 +892,7 @@ impl CellGrid {
                 let cube = demorton(self.keys[start]);
                 // The cube's own block, and the radius level's block, are
                 // the same for every point of the cube (clearances differ).
-                self.block(0, cube, block);
+                self.cube_block(cube, block);
                 // The block's points, the centre cube's first (so sorted
                 // point `start + at` is candidate `at`), gathered once for
                 // all queries of the cube.
