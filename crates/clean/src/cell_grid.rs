@@ -436,10 +436,31 @@ fn lsd_sort<T: Copy + Default>(
     }
 }
 
+/// The values `key(i) << b | i` for `i` in `0..n`, sorted (by key, then
+/// `i`), and `b`, the bits of the index, every key below `2^key_bits`;
+/// `None` when key and index do not fit one u64 together.
+pub(crate) fn sort_packed(
+    n: usize,
+    key_bits: u32,
+    key: impl Fn(usize) -> u64 + Sync + Send,
+) -> Option<(Vec<u64>, u32)> {
+    let key_bits = key_bits.min(64);
+    let index_bits = usize::BITS - n.saturating_sub(1).leading_zeros();
+    if key_bits + index_bits > 64 || index_bits >= 64 {
+        return None;
+    }
+    let mut packed: Vec<u64> = (0..n)
+        .into_par_iter()
+        .map(|i| key(i).checked_shl(index_bits).unwrap_or(0) | i as u64)
+        .collect();
+    lsd_sort(&mut packed, index_bits..index_bits + key_bits, |&v| v);
+    Some((packed, index_bits))
+}
+
 /// The pairs `(key(i), i)` for `i` in `0..n` sorted by key, then `i` (as
 /// `sort_unstable` of the pairs would), every key below `2^key_bits`: a
 /// radix sort over the key bits, of the key and index packed in one u64
-/// when both fit (half the bytes moved), else of the pairs.
+/// when both fit (half the bytes moved, [`sort_packed`]), else of the pairs.
 pub(crate) fn sort_keys(
     n: usize,
     key_bits: u32,
@@ -447,23 +468,20 @@ pub(crate) fn sort_keys(
 ) -> Vec<(u64, u32)> {
     debug_assert!(n as u64 <= u64::from(u32::MAX) + 1);
     let key_bits = key_bits.min(64);
-    let index_bits = usize::BITS - n.saturating_sub(1).leading_zeros();
-    if key_bits + index_bits <= 64 && index_bits < 64 {
-        let mut packed: Vec<u64> = (0..n)
-            .into_par_iter()
-            .map(|i| key(i).checked_shl(index_bits).unwrap_or(0) | i as u64)
-            .collect();
-        lsd_sort(&mut packed, index_bits..index_bits + key_bits, |&v| v);
-        let mask = (1u64 << index_bits) - 1;
-        packed
-            .into_par_iter()
-            .map(|v| (v.checked_shr(index_bits).unwrap_or(0), (v & mask) as u32))
-            .collect()
-    } else {
-        let mut pairs: Vec<(u64, u32)> =
-            (0..n).into_par_iter().map(|i| (key(i), i as u32)).collect();
-        lsd_sort(&mut pairs, 0..key_bits, |e| e.0);
-        pairs
+    match sort_packed(n, key_bits, &key) {
+        Some((packed, index_bits)) => {
+            let mask = (1u64 << index_bits) - 1;
+            packed
+                .into_par_iter()
+                .map(|v| (v.checked_shr(index_bits).unwrap_or(0), (v & mask) as u32))
+                .collect()
+        }
+        None => {
+            let mut pairs: Vec<(u64, u32)> =
+                (0..n).into_par_iter().map(|i| (key(i), i as u32)).collect();
+            lsd_sort(&mut pairs, 0..key_bits, |e| e.0);
+            pairs
+        }
     }
 }
 

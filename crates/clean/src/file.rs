@@ -382,17 +382,20 @@ impl Spill {
                 message: format!("point index {} beyond 2^63", index[index.len() - 1]),
             });
         }
-        let mut bytes = vec![0u8; 8 * order.len()];
-        bytes
-            .par_chunks_exact_mut(8)
-            .zip(order.par_iter())
-            .for_each(|(b, &at)| b.copy_from_slice(&index[at as usize].to_le_bytes()));
-        for &s in &starts[..starts.len() - 1] {
-            let b = &mut bytes[8 * s as usize..8 * s as usize + 8];
-            let v = u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
-            b.copy_from_slice(&(v | VOXEL_START).to_le_bytes());
+        let io = |source| Error::Io {
+            path: path.clone(),
+            source,
+        };
+        let mut out = std::io::BufWriter::with_capacity(1 << 20, File::create(&path).map_err(io)?);
+        for w in starts.windows(2) {
+            let run = order.get(w[0] as usize..w[1] as usize).unwrap_or(&[]);
+            for (j, &at) in run.iter().enumerate() {
+                let flag = if j == 0 { VOXEL_START } else { 0 };
+                out.write_all(&(index[at as usize] | flag).to_le_bytes())
+                    .map_err(io)?;
+            }
         }
-        std::fs::write(&path, &bytes).map_err(|source| Error::Io { path, source })
+        out.flush().map_err(io)
     }
 
     /// First-mode voxel decimation of a tile from its voxel file: the

@@ -122,18 +122,29 @@ pub fn voxel_runs(
         let span = (highest[a] as i128 - lowest[a] as i128).max(0) as u128;
         128 - span.leading_zeros()
     });
-    let (order, mut starts): (Vec<u32>, Vec<u32>) = if width.iter().sum::<u32>() <= 63 {
-        let (s1, s2) = (width[0], width[0] + width[1]);
-        let packed = crate::cell_grid::sort_keys(n, width.iter().sum(), |at| {
-            let k = key(at);
-            let d = [0, 1, 2].map(|a| (k[a] - lowest[a]) as u64);
-            d[0] | d[1] << s1 | d[2] << s2
-        });
+    let (s1, s2) = (width[0], width[0] + width[1]);
+    let packed_key = |at: usize| {
+        let k = key(at);
+        let d = [0, 1, 2].map(|a| (k[a] - lowest[a]) as u64);
+        d[0] | d[1] << s1 | d[2] << s2
+    };
+    let sorted = if width.iter().sum::<u32>() <= 63 {
+        crate::cell_grid::sort_packed(n, width.iter().sum(), packed_key)
+    } else {
+        None
+    };
+    let (order, mut starts): (Vec<u32>, Vec<u32>) = if let Some((packed, index_bits)) = sorted {
+        let mask = (1u64 << index_bits) - 1;
         let starts = (0..n as u32)
             .into_par_iter()
-            .filter(|&j| j == 0 || packed[j as usize - 1].0 != packed[j as usize].0)
+            .filter(|&j| {
+                j == 0 || packed[j as usize - 1] >> index_bits != packed[j as usize] >> index_bits
+            })
             .collect();
-        (packed.into_par_iter().map(|(_, at)| at).collect(), starts)
+        (
+            packed.into_par_iter().map(|v| (v & mask) as u32).collect(),
+            starts,
+        )
     } else {
         let mut whole: Vec<([i64; 3], u32)> = (0..n)
             .into_par_iter()
