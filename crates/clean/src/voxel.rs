@@ -5,9 +5,17 @@ use rayon::prelude::*;
 
 use crate::config::{VoxelConfig, VoxelMode};
 
-/// The integer cube of a point.
+/// The integer cube of a point (`floor(c / size)` per axis, saturated).
 pub fn voxel_key(p: &[f64; 3], size_m: f64) -> [i64; 3] {
-    p.map(|c| (c / size_m).floor() as i64)
+    p.map(|c| floor_i64(c / size_m))
+}
+
+/// `v.floor() as i64` (saturating, NaN to 0) without the call to `floor`
+/// (no rounding instruction in the baseline x86-64 target): truncation,
+/// one less when that rounded up.
+fn floor_i64(v: f64) -> i64 {
+    let t = v as i64;
+    if t as f64 > v { t.saturating_sub(1) } else { t }
 }
 
 /// The point standing for one voxel: its index, and for
@@ -21,19 +29,20 @@ pub struct VoxelPick {
 }
 
 /// The pick of one voxel whose `len` points are `points[at(0..len)]`, in
-/// input order.
+/// input order, and the position in `points` of the point picked.
 fn pick(
     points: &[(u64, [f64; 3])],
     config: VoxelConfig,
     len: usize,
     at: impl Fn(usize) -> usize,
-) -> VoxelPick {
+) -> (usize, VoxelPick) {
     let first = points[at(0)].0;
     if config.mode == VoxelMode::First {
-        return VoxelPick {
+        let pick = VoxelPick {
             index: first,
             centroid: None,
         };
+        return (at(0), pick);
     }
     let mut sum = [0.0; 3];
     for j in 0..len {
@@ -43,51 +52,57 @@ fn pick(
     }
     let centroid = sum.map(|s| s / len as f64);
     if config.mode == VoxelMode::Centroid {
-        return VoxelPick {
+        let pick = VoxelPick {
             index: first,
             centroid: Some(centroid),
         };
+        return (at(0), pick);
     }
     // The point nearest the centroid, the first of equals.
-    let mut best = (first, f64::INFINITY);
+    let mut best = (at(0), f64::INFINITY);
     for j in 0..len {
-        let (index, p) = points[at(j)];
+        let p = points[at(j)].1;
         let d = (0..3).map(|a| (p[a] - centroid[a]).powi(2)).sum::<f64>();
         if d < best.1 {
-            best = (index, d);
+            best = (at(j), d);
         }
     }
-    VoxelPick {
-        index: best.0,
+    let pick = VoxelPick {
+        index: points[best.0].0,
         centroid: None,
-    }
+    };
+    (best.0, pick)
 }
 
-/// Picks one point per voxel among `points` (index, position), which must
-/// come in increasing index order; every other point is decimated.
+/// The positions `0..n` of points grouped by voxel (`key(at)`): `order`
+/// holds them voxel by voxel, each voxel's in increasing position, and
+/// voxel `r` is `order[starts[r]..starts[r + 1]]` (voxels in key order).
+/// `None` beyond `u32::MAX` points.
 ///
 /// ```
-/// use clean::{VoxelConfig, VoxelMode, voxel::decimate};
-/// let pts = [(0, [0.1, 0.1, 0.1]), (1, [0.3, 0.3, 0.3]), (2, [1.5, 0.0, 0.0])];
-/// let picks = decimate(&pts, VoxelConfig { size_m: 1.0, mode: VoxelMode::Centroid });
-/// assert_eq!(picks.len(), 2);
-/// assert_eq!(picks[0].index, 0);
-/// assert!((picks[0].centroid.unwrap()[0] - 0.2).abs() < 1e-12);
+/// use clean::voxel::voxel_runs;
+/// let keys = [[1, 0, 0], [0, 0, 0], [1, 0, 0]];
+/// let (order, starts) = voxel_runs(3, |at| keys[at]).unwrap();
+/// assert_eq!(order, vec![1, 0, 2]);
+/// assert_eq!(starts, vec![0, 1, 3]);
 /// ```
-pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPick> {
-    // (voxel, position in `points`), sorted: each voxel's points form a
-    // run, in input order (radix sort; no hashing). The voxel is packed
-    // relative to the lowest voxel in as many bits per axis as the points
-    // span when that fits 63 bits (a tile always does), else kept whole.
-    let keys: Vec<[i64; 3]> = points
-        .par_iter()
-        .map(|(_, p)| voxel_key(p, config.size_m))
-        .collect();
-    let (lowest, highest) = keys
-        .par_iter()
+pub fn voxel_runs(
+    n: usize,
+    key: impl Fn(usize) -> [i64; 3] + Sync + Send,
+) -> Option<(Vec<u32>, Vec<u32>)> {
+    if n > u32::MAX as usize {
+        return None;
+    }
+    // (voxel, position), sorted (radix sort; no hashing). The voxel is
+    // packed relative to the lowest voxel in as many bits per axis as the
+    // points span when that fits 63 bits (a tile always does), else kept
+    // whole.
+    let (lowest, highest) = (0..n)
+        .into_par_iter()
         .fold(
             || ([i64::MAX; 3], [i64::MIN; 3]),
-            |(lo, hi), k| {
+            |(lo, hi), at| {
+                let k = key(at);
                 (
                     [0, 1, 2].map(|a| lo[a].min(k[a])),
                     [0, 1, 2].map(|a| hi[a].max(k[a])),
@@ -107,51 +122,91 @@ pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPic
         let span = (highest[a] as i128 - lowest[a] as i128).max(0) as u128;
         128 - span.leading_zeros()
     });
-    let packable = points.len() <= u32::MAX as usize && width.iter().sum::<u32>() <= 63;
-    // One pick per run of equal voxels, the runs in parallel.
-    let picks: Vec<VoxelPick> = if packable {
-        let (s1, s2) = (width[0], width[0] + width[1]);
-        let mut packed: Vec<(u64, u32)> = keys
-            .par_iter()
-            .enumerate()
-            .map(|(at, k)| {
-                let d = [0, 1, 2].map(|a| (k[a] - lowest[a]) as u64);
-                (d[0] | d[1] << s1 | d[2] << s2, at as u32)
+    let (s1, s2) = (width[0], width[0] + width[1]);
+    let packed_key = |at: usize| {
+        let k = key(at);
+        let d = [0, 1, 2].map(|a| (k[a] - lowest[a]) as u64);
+        d[0] | d[1] << s1 | d[2] << s2
+    };
+    let sorted = if width.iter().sum::<u32>() <= 63 {
+        crate::cell_grid::sort_packed(n, width.iter().sum(), packed_key)
+    } else {
+        None
+    };
+    let (order, mut starts): (Vec<u32>, Vec<u32>) = if let Some((packed, index_bits)) = sorted {
+        let mask = (1u64 << index_bits) - 1;
+        let starts = (0..n as u32)
+            .into_par_iter()
+            .filter(|&j| {
+                j == 0 || packed[j as usize - 1] >> index_bits != packed[j as usize] >> index_bits
             })
             .collect();
-        drop(keys);
-        crate::cell_grid::radix_sort(&mut packed);
-        packed
-            .par_chunk_by(|a, b| a.0 == b.0)
-            .map(|run| pick(points, config, run.len(), |j| run[j].1 as usize))
-            .collect()
+        (
+            packed.into_par_iter().map(|v| (v & mask) as u32).collect(),
+            starts,
+        )
     } else {
-        let mut whole: Vec<([i64; 3], usize)> = keys
+        let mut whole: Vec<([i64; 3], u32)> = (0..n)
             .into_par_iter()
-            .enumerate()
-            .map(|(at, k)| (k, at))
+            .map(|at| (key(at), at as u32))
             .collect();
         whole.par_sort_unstable();
-        whole
-            .par_chunk_by(|a, b| a.0 == b.0)
-            .map(|run| pick(points, config, run.len(), |j| run[j].1))
-            .collect()
+        let starts = (0..n as u32)
+            .into_par_iter()
+            .filter(|&j| j == 0 || whole[j as usize - 1].0 != whole[j as usize].0)
+            .collect();
+        (whole.into_par_iter().map(|(_, at)| at).collect(), starts)
     };
-    // In index order (indices are distinct: the radix sort's order).
-    if picks.len() > u32::MAX as usize {
-        let mut picks = picks;
+    starts.push(n as u32);
+    Some((order, starts))
+}
+
+/// Picks one point per voxel among `points` (index, position), which must
+/// come in increasing index order; every other point is decimated.
+///
+/// ```
+/// use clean::{VoxelConfig, VoxelMode, voxel::decimate};
+/// let pts = [(0, [0.1, 0.1, 0.1]), (1, [0.3, 0.3, 0.3]), (2, [1.5, 0.0, 0.0])];
+/// let picks = decimate(&pts, VoxelConfig { size_m: 1.0, mode: VoxelMode::Centroid });
+/// assert_eq!(picks.len(), 2);
+/// assert_eq!(picks[0].index, 0);
+/// assert!((picks[0].centroid.unwrap()[0] - 0.2).abs() < 1e-12);
+/// ```
+pub fn decimate(points: &[(u64, [f64; 3])], config: VoxelConfig) -> Vec<VoxelPick> {
+    let key = |at: usize| voxel_key(&points[at].1, config.size_m);
+    let Some((order, starts)) = voxel_runs(points.len(), key) else {
+        // Beyond u32 positions: the voxels whole, sorted by comparison.
+        let mut whole: Vec<([i64; 3], usize)> = (0..points.len())
+            .into_par_iter()
+            .map(|at| (key(at), at))
+            .collect();
+        whole.par_sort_unstable();
+        let mut picks: Vec<VoxelPick> = whole
+            .par_chunk_by(|a, b| a.0 == b.0)
+            .map(|run| pick(points, config, run.len(), |j| run[j].1).1)
+            .collect();
         picks.par_sort_unstable_by_key(|p| p.index);
         return picks;
-    }
-    let mut order: Vec<(u64, u32)> = picks
-        .par_iter()
-        .enumerate()
-        .map(|(at, p)| (p.index, at as u32))
+    };
+    // One pick per voxel, the voxels in parallel, with the position of
+    // the point picked.
+    let picks: Vec<(usize, VoxelPick)> = starts
+        .par_windows(2)
+        .map(|w| {
+            let run = &order[w[0] as usize..w[1] as usize];
+            pick(points, config, run.len(), |j| run[j] as usize)
+        })
         .collect();
-    crate::cell_grid::radix_sort(&mut order);
-    order
+    // In index order, which is the order of the positions (the points come
+    // in index order): each position marked with its pick's number.
+    let mut number = vec![u32::MAX; points.len()];
+    for (n, &(at, _)) in picks.iter().enumerate() {
+        number[at] = n as u32;
+    }
+    number
         .into_par_iter()
-        .map(|(_, at)| picks[at as usize])
+        .filter(|&n| n != u32::MAX)
+        .map(|n| picks[n as usize].1)
         .collect()
 }
 
@@ -208,6 +263,42 @@ mod tests {
             .collect();
         picks.sort_by_key(|p| p.index);
         picks
+    }
+
+    #[test]
+    fn floor_i64_is_the_saturated_floor() {
+        let edges = [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            -1.0,
+            1.0 - f64::EPSILON,
+            -1.0 + f64::EPSILON / 2.0,
+            2.5e15 + 0.5,
+            -2.5e15 - 0.5,
+            2f64.powi(53) + 2.0,
+            2f64.powi(63),
+            -(2f64.powi(63)),
+            2f64.powi(63) - 1024.0,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+        ];
+        let mut state = 0x9E37_79B9_7F4A_7C15u64;
+        let random = (0..10_000).map(|_| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            f64::from_bits(state)
+        });
+        for v in edges.into_iter().chain(random) {
+            assert_eq!(floor_i64(v), v.floor() as i64, "{v:e}");
+        }
     }
 
     #[test]
