@@ -439,28 +439,10 @@ impl Point14Encoder {
         };
         let last = &self.last[last_index];
 
-        let point_source_changed = last.point_source != point.point_source;
-        let gps_time_changed = last.gps_time != point.gps_time;
-        let scan_angle_changed = last.scan_angle != point.scan_angle;
-        let last_n = last.number_of_returns();
-        let last_r = last.return_number();
-        let n = point.number_of_returns();
-        let r = point.return_number();
-
-        let mut changed_values = (u32::from(channel_changed) << 6)
-            | (u32::from(point_source_changed) << 5)
-            | (u32::from(gps_time_changed) << 4)
-            | (u32::from(scan_angle_changed) << 3)
-            | (u32::from(n != last_n) << 2);
-        if r != last_r {
-            changed_values |= if r == (last_r + 1) % 16 {
-                1
-            } else if r == (last_r + 15) % 16 {
-                2
-            } else {
-                3
-            };
-        }
+        let changed_values = (u32::from(channel_changed) << 6) | change_mask(last, point);
+        let point_source_changed = changed_values & (1 << 5) != 0;
+        let gps_time_changed = changed_values & (1 << 4) != 0;
+        let scan_angle_changed = changed_values & (1 << 3) != 0;
         let xy = &mut self.layers.channel_returns_xy;
         xy.encode_symbol(
             &mut self.contexts[previous].changed_values[lpr],
@@ -485,44 +467,15 @@ impl Point14Encoder {
         let ctx = &mut *self.contexts[self.current & 3];
         let last = &mut self.last[self.current & 3];
 
-        if changed_values & (1 << 2) != 0 {
-            xy.encode_symbol(
-                &mut ctx.number_of_returns[usize::from(last_n)],
-                u32::from(n),
-            );
-        }
-        if changed_values & 3 == 3 {
-            if gps_time_changed {
-                xy.encode_symbol(&mut ctx.return_number[usize::from(last_r)], u32::from(r));
-            } else {
-                let diff = i32::from(r) - i32::from(last_r);
-                let symbol = if diff > 1 { diff - 2 } else { diff + 14 };
-                xy.encode_symbol(&mut ctx.return_number_gps_same, symbol as u32);
-            }
-        }
-
-        let m = usize::from(NUMBER_RETURN_MAP_6CTX[usize::from(n)][usize::from(r)]);
-        let l = usize::from(NUMBER_RETURN_LEVEL_8CT[usize::from(n)][usize::from(r)]) & 7;
-        let cpr = 2 * u32::from(r == 1) + u32::from(r >= n);
-        let single = u32::from(n == 1);
-        let median_index = ((m << 1) | usize::from(gps_time_changed)) & 15;
-
-        let dx = point.x.wrapping_sub(last.x);
-        ctx.dx
-            .compress(xy, ctx.x_median[median_index].get(), dx, single);
-        ctx.x_median[median_index].add(dx);
-
-        let k = ctx.dx.k();
-        let dy = point.y.wrapping_sub(last.y);
-        let context = single + if k < 20 { k & !1 } else { 20 };
-        ctx.dy
-            .compress(xy, ctx.y_median[median_index].get(), dy, context);
-        ctx.y_median[median_index].add(dy);
-
-        let k = (ctx.dx.k() + ctx.dy.k()) / 2;
-        let context = single + if k < 18 { k & !1 } else { 18 };
-        ctx.z
-            .compress(&mut self.layers.z, ctx.last_z[l], point.z, context);
+        let traits = ctx.code_returns_and_xy(xy, last, point, changed_values);
+        let l = traits.level();
+        let cpr = traits.cpr();
+        ctx.z.compress(
+            &mut self.layers.z,
+            ctx.last_z[l],
+            point.z,
+            u32::from(traits.z_context),
+        );
         ctx.last_z[l] = point.z;
 
         if self.changes.classification {
@@ -615,6 +568,91 @@ impl PointTraits {
     }
 }
 
+/// The change mask of `point` against the point before in its channel,
+/// bits 0–5: return number (1: +1, 2: −1, 3: other), number of returns,
+/// scan angle, GPS time, point source (bit 6, the channel, is the
+/// caller's).
+#[inline(always)]
+fn change_mask(last: &Point14, point: &Point14) -> u32 {
+    let (last_n, last_r) = (last.number_of_returns(), last.return_number());
+    let (n, r) = (point.number_of_returns(), point.return_number());
+    let mut mask = (u32::from(last.point_source != point.point_source) << 5)
+        | (u32::from(last.gps_time != point.gps_time) << 4)
+        | (u32::from(last.scan_angle != point.scan_angle) << 3)
+        | (u32::from(n != last_n) << 2);
+    if r != last_r {
+        mask |= if r == (last_r + 1) % 16 {
+            1
+        } else if r == (last_r + 15) % 16 {
+            2
+        } else {
+            3
+        };
+    }
+    mask
+}
+
+impl ChannelContext {
+    /// Codes, after the change mask `changed_values`, the returns that
+    /// changed and X and Y of `point` (the channel's last point `last`),
+    /// and says what the later layers' contexts need of it.
+    #[inline(always)]
+    fn code_returns_and_xy(
+        &mut self,
+        xy: &mut ArithmeticEncoder,
+        last: &Point14,
+        point: &Point14,
+        changed_values: u32,
+    ) -> PointTraits {
+        let (last_n, last_r) = (last.number_of_returns(), last.return_number());
+        let (n, r) = (point.number_of_returns(), point.return_number());
+        let gps_time_changed = changed_values & (1 << 4) != 0;
+        if changed_values & (1 << 2) != 0 {
+            xy.encode_symbol(
+                &mut self.number_of_returns[usize::from(last_n)],
+                u32::from(n),
+            );
+        }
+        if changed_values & 3 == 3 {
+            if gps_time_changed {
+                xy.encode_symbol(&mut self.return_number[usize::from(last_r)], u32::from(r));
+            } else {
+                let diff = i32::from(r) - i32::from(last_r);
+                let symbol = if diff > 1 { diff - 2 } else { diff + 14 };
+                xy.encode_symbol(&mut self.return_number_gps_same, symbol as u32);
+            }
+        }
+        let m = usize::from(NUMBER_RETURN_MAP_6CTX[usize::from(n)][usize::from(r)]);
+        let l = NUMBER_RETURN_LEVEL_8CT[usize::from(n)][usize::from(r)] & 7;
+        let cpr = 2 * u8::from(r == 1) + u8::from(r >= n);
+        let single = u32::from(n == 1);
+        let median_index = ((m << 1) | usize::from(gps_time_changed)) & 15;
+
+        let dx = point.x.wrapping_sub(last.x);
+        self.dx
+            .compress(xy, self.x_median[median_index].get(), dx, single);
+        self.x_median[median_index].add(dx);
+        let k = self.dx.k();
+        let dy = point.y.wrapping_sub(last.y);
+        let context = single + if k < 20 { k & !1 } else { 20 };
+        self.dy
+            .compress(xy, self.y_median[median_index].get(), dy, context);
+        self.y_median[median_index].add(dy);
+        let k = (self.dx.k() + self.dy.k()) / 2;
+        let z_context = single + if k < 18 { k & !1 } else { 18 };
+        PointTraits {
+            z_context: z_context as u8,
+            // Bits 3–5 of the mask are scan angle, GPS time and point
+            // source changed: bits 6, 5 and 7 here.
+            bits: l
+                | (cpr << 3)
+                | (u8::from(gps_time_changed) << 5)
+                | (u8::from(changed_values & (1 << 3) != 0) << 6)
+                | (u8::from(changed_values & (1 << 5) != 0) << 7),
+        }
+    }
+}
+
 /// The point format 6 part of each whole record of `records`.
 #[inline]
 fn point_records(records: &[u8], record_len: usize) -> impl Iterator<Item = &[u8; POINT14_LEN]> {
@@ -650,73 +688,13 @@ impl Point14Encoder {
         for r in point_records(records, record_len) {
             let point = Point14::unpack(r);
             let lpr = last.return_context();
-            let point_source_changed = last.point_source != point.point_source;
-            let gps_time_changed = last.gps_time != point.gps_time;
-            let scan_angle_changed = last.scan_angle != point.scan_angle;
-            let last_n = last.number_of_returns();
-            let last_r = last.return_number();
-            let n = point.number_of_returns();
-            let r = point.return_number();
-            let mut changed_values = (u32::from(point_source_changed) << 5)
-                | (u32::from(gps_time_changed) << 4)
-                | (u32::from(scan_angle_changed) << 3)
-                | (u32::from(n != last_n) << 2);
-            if r != last_r {
-                changed_values |= if r == (last_r + 1) % 16 {
-                    1
-                } else if r == (last_r + 15) % 16 {
-                    2
-                } else {
-                    3
-                };
-            }
+            let changed_values = change_mask(&last, &point);
             xy.encode_symbol(&mut ctx.changed_values[lpr & 7], changed_values);
-            if changed_values & (1 << 2) != 0 {
-                xy.encode_symbol(
-                    &mut ctx.number_of_returns[usize::from(last_n)],
-                    u32::from(n),
-                );
-            }
-            if changed_values & 3 == 3 {
-                if gps_time_changed {
-                    xy.encode_symbol(&mut ctx.return_number[usize::from(last_r)], u32::from(r));
-                } else {
-                    let diff = i32::from(r) - i32::from(last_r);
-                    let symbol = if diff > 1 { diff - 2 } else { diff + 14 };
-                    xy.encode_symbol(&mut ctx.return_number_gps_same, symbol as u32);
-                }
-            }
-            let m = usize::from(NUMBER_RETURN_MAP_6CTX[usize::from(n)][usize::from(r)]);
-            let l = NUMBER_RETURN_LEVEL_8CT[usize::from(n)][usize::from(r)] & 7;
-            let cpr = 2 * u8::from(r == 1) + u8::from(r >= n);
-            let single = u32::from(n == 1);
-            let median_index = ((m << 1) | usize::from(gps_time_changed)) & 15;
-
-            let dx = point.x.wrapping_sub(last.x);
-            ctx.dx
-                .compress(&mut xy, ctx.x_median[median_index].get(), dx, single);
-            ctx.x_median[median_index].add(dx);
-            let k = ctx.dx.k();
-            let dy = point.y.wrapping_sub(last.y);
-            let context = single + if k < 20 { k & !1 } else { 20 };
-            ctx.dy
-                .compress(&mut xy, ctx.y_median[median_index].get(), dy, context);
-            ctx.y_median[median_index].add(dy);
-            let k = (ctx.dx.k() + ctx.dy.k()) / 2;
-            let z_context = single + if k < 18 { k & !1 } else { 18 };
-
-            let bits = l
-                | (cpr << 3)
-                | (u8::from(gps_time_changed) << 5)
-                | (u8::from(scan_angle_changed) << 6)
-                | (u8::from(point_source_changed) << 7);
-            any |= bits;
-            traits.push(PointTraits {
-                z_context: z_context as u8,
-                bits,
-            });
+            let t = ctx.code_returns_and_xy(&mut xy, &last, &point, changed_values);
+            any |= t.bits;
+            traits.push(t);
             last = point;
-            last.gps_time_changed = gps_time_changed;
+            last.gps_time_changed = t.gps_time_changed();
         }
         layers.channel_returns_xy = xy;
         if !traits.is_empty() {
