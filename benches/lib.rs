@@ -2,7 +2,7 @@
 //! workloads several of them share live here.
 #![deny(unsafe_code, missing_docs)]
 
-use georef::las_output::{CloudOptions, CloudPoints, PackedSlab, PointFields, RecordPacker};
+use georef::las_output::{CloudOptions, CloudPoints, PackedSlab, RecordPacker};
 
 /// A VLP-16-like sweep of `points` points in slabs of `slab` points: 16
 /// rings, the rotor turning at 10 Hz, ranges of 5–40 m on a slowly varying
@@ -76,16 +76,7 @@ pub fn pack(options: &CloudOptions, points: &CloudPoints) -> PackedSlab {
     let el = packer.extra_len();
     let mut slab = packer.slab(points.len());
     for i in 0..points.len() {
-        let fields = PointFields {
-            time_s: points.time_s[i],
-            intensity: points.intensity[i],
-            return_number: points.return_number[i],
-            number_of_returns: points.number_of_returns[i],
-            classification: points.classification[i],
-            scan_angle_deg: points.scan_angle_deg[i],
-            user_data: points.user_data[i],
-            point_source_id: points.point_source_id[i],
-        };
+        let fields = points.fields(i);
         let xyz = [points.x[i], points.y[i], points.z[i]];
         packer.push(&mut slab, xyz, &fields, &points.extra[i * el..(i + 1) * el]);
     }

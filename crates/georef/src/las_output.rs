@@ -195,6 +195,21 @@ impl CloudPoints {
         self.x.len()
     }
 
+    /// The LAS fields of point `i` (other than its coordinates and extra
+    /// bytes). Panics if `i` is out of range in any column.
+    pub fn fields(&self, i: usize) -> PointFields {
+        PointFields {
+            time_s: self.time_s[i],
+            intensity: self.intensity[i],
+            return_number: self.return_number[i],
+            number_of_returns: self.number_of_returns[i],
+            classification: self.classification[i],
+            scan_angle_deg: self.scan_angle_deg[i],
+            user_data: self.user_data[i],
+            point_source_id: self.point_source_id[i],
+        }
+    }
+
     /// Whether there is no point.
     pub fn is_empty(&self) -> bool {
         self.x.is_empty()
@@ -1621,16 +1636,7 @@ mod tests {
         let el = packer.extra_len();
         let mut slab = packer.slab(points.len());
         for i in 0..points.len() {
-            let fields = PointFields {
-                time_s: points.time_s[i],
-                intensity: points.intensity[i],
-                return_number: points.return_number[i],
-                number_of_returns: points.number_of_returns[i],
-                classification: points.classification[i],
-                scan_angle_deg: points.scan_angle_deg[i],
-                user_data: points.user_data[i],
-                point_source_id: points.point_source_id[i],
-            };
+            let fields = points.fields(i);
             let xyz = [points.x[i], points.y[i], points.z[i]];
             packer.push(&mut slab, xyz, &fields, &points.extra[i * el..i * el + el]);
         }
@@ -1643,16 +1649,7 @@ mod tests {
         let mut slab = packer.slab(0);
         let mut filler = packer.filler::<{ FORMAT6_RECORD_LEN + 6 }>(&mut slab, points.len() / 2);
         for i in 0..points.len() {
-            let fields = PointFields {
-                time_s: points.time_s[i],
-                intensity: points.intensity[i],
-                return_number: points.return_number[i],
-                number_of_returns: points.number_of_returns[i],
-                classification: points.classification[i],
-                scan_angle_deg: points.scan_angle_deg[i],
-                user_data: points.user_data[i],
-                point_source_id: points.point_source_id[i],
-            };
+            let fields = points.fields(i);
             let xyz = [points.x[i], points.y[i], points.z[i]];
             filler.push(xyz, &fields, |e| {
                 e.copy_from_slice(&points.extra[i * 6..i * 6 + 6]);
