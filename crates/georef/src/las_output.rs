@@ -1631,6 +1631,20 @@ mod tests {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
+    /// The fields of a single return at `time_s`, everything else zero.
+    fn single_return_at(time_s: f64) -> PointFields {
+        PointFields {
+            time_s,
+            intensity: 0,
+            return_number: 1,
+            number_of_returns: 1,
+            classification: 0,
+            scan_angle_deg: 0.0,
+            user_data: 0,
+            point_source_id: 0,
+        }
+    }
+
     /// Packs `points` one at a time, as the pipeline's stages do.
     fn pack_columns(packer: &RecordPacker, points: &CloudPoints) -> PackedSlab {
         let el = packer.extra_len();
@@ -1736,16 +1750,7 @@ mod tests {
         // Records of another length: nothing packed, the slab refused.
         let mut slab = packer.slab(0);
         let mut filler = packer.filler::<{ FORMAT6_RECORD_LEN + 10 }>(&mut slab, 1);
-        let fields = PointFields {
-            time_s: 1.3e9,
-            intensity: 0,
-            return_number: 1,
-            number_of_returns: 1,
-            classification: 0,
-            scan_angle_deg: 0.0,
-            user_data: 0,
-            point_source_id: 0,
-        };
+        let fields = single_return_at(1.3e9);
         filler.push([0.0; 3], &fields, |_| {});
         drop(filler);
         assert!(slab.is_empty());
@@ -1834,16 +1839,7 @@ mod tests {
         assert_eq!(w.points_written(), 5);
         // Extra bytes of the wrong length, and a slab of another packer.
         let mut slab = packer.slab(1);
-        let fields = PointFields {
-            time_s: 1.3e9,
-            intensity: 0,
-            return_number: 1,
-            number_of_returns: 1,
-            classification: 0,
-            scan_angle_deg: 0.0,
-            user_data: 0,
-            point_source_id: 0,
-        };
+        let fields = single_return_at(1.3e9);
         packer.push(&mut slab, [0.0; 3], &fields, &[1, 2]);
         assert!(slab.is_empty());
         assert!(matches!(w.write_packed(&slab), Err(Error::RigValue { .. })));
