@@ -319,6 +319,36 @@ impl ChannelContext {
     }
 }
 
+/// The contexts of the four scanner channels, each made when a chunk first
+/// codes a point in its channel: most chunks use one channel, and a context
+/// is ~0.9 MB of models whose making and first touch cost more than coding
+/// a thousand points.
+#[derive(Debug, Default)]
+struct ChannelContexts {
+    slots: [Option<Box<ChannelContext>>; 4],
+}
+
+impl ChannelContexts {
+    /// The context of `channel` (masked to 0..4), made if it was not yet.
+    #[inline]
+    fn get(&mut self, channel: usize) -> &mut ChannelContext {
+        self.slots[channel & 3].get_or_insert_with(|| Box::new(ChannelContext::new()))
+    }
+
+    /// Whether `channel`'s context codes points in this chunk.
+    #[inline]
+    fn in_use(&self, channel: usize) -> bool {
+        self.slots[channel & 3].as_ref().is_some_and(|c| !c.unused)
+    }
+
+    /// At a chunk's start: no context is in use.
+    fn mark_unused(&mut self) {
+        for context in self.slots.iter_mut().flatten() {
+            context.unused = true;
+        }
+    }
+}
+
 /// The layers of the POINT14 item, in chunk order.
 #[derive(Debug)]
 pub(crate) struct Point14Layers {
@@ -355,7 +385,7 @@ pub(crate) struct Point14Encoder {
     current: usize,
     /// The context handed to the items after POINT14 for the last point.
     item_context: usize,
-    contexts: [Box<ChannelContext>; 4],
+    contexts: ChannelContexts,
     /// The last point of each channel.
     last: [Point14; 4],
 }
@@ -378,7 +408,7 @@ impl Point14Encoder {
             changes: Point14Changes::default(),
             current: 0,
             item_context: 0,
-            contexts: std::array::from_fn(|_| Box::new(ChannelContext::new())),
+            contexts: ChannelContexts::default(),
             last: [Point14::default(); 4],
         }
     }
@@ -407,12 +437,12 @@ impl Point14Encoder {
             gps_time: false,
             ..changes
         };
-        for context in self.contexts.iter_mut() {
-            context.unused = true;
-        }
+        self.contexts.mark_unused();
         self.current = first.scanner_channel();
         self.item_context = self.current;
-        self.contexts[self.current].start_from(first, self.changes);
+        self.contexts
+            .get(self.current)
+            .start_from(first, self.changes);
         self.last[self.current] = *first;
     }
 
@@ -432,7 +462,7 @@ impl Point14Encoder {
         let lpr = self.last[previous].return_context();
         let channel = point.scanner_channel();
         let channel_changed = channel != previous;
-        let last_index = if channel_changed && !self.contexts[channel].unused {
+        let last_index = if channel_changed && self.contexts.in_use(channel) {
             channel
         } else {
             previous
@@ -445,17 +475,20 @@ impl Point14Encoder {
         let scan_angle_changed = changed_values & (1 << 3) != 0;
         let xy = &mut self.layers.channel_returns_xy;
         xy.encode_symbol(
-            &mut self.contexts[previous].changed_values[lpr],
+            &mut self.contexts.get(previous).changed_values[lpr],
             changed_values,
         );
 
         if channel_changed {
             let diff = channel as i32 - previous as i32;
             let symbol = if diff > 0 { diff - 1 } else { diff + 3 };
-            xy.encode_symbol(&mut self.contexts[previous].scanner_channel, symbol as u32);
-            if self.contexts[channel].unused {
+            xy.encode_symbol(
+                &mut self.contexts.get(previous).scanner_channel,
+                symbol as u32,
+            );
+            if !self.contexts.in_use(channel) {
                 let seed = self.last[previous];
-                self.contexts[channel].start_from(&seed, self.changes);
+                self.contexts.get(channel).start_from(&seed, self.changes);
                 self.last[channel] = seed;
             }
             self.current = channel;
@@ -464,7 +497,7 @@ impl Point14Encoder {
             self.item_context = 0;
         }
         // From here on the last point is that of the current channel.
-        let ctx = &mut *self.contexts[self.current & 3];
+        let ctx = self.contexts.get(self.current);
         let last = &mut self.last[self.current & 3];
 
         let traits = ctx.code_returns_and_xy(xy, last, point, changed_values);
@@ -677,7 +710,7 @@ impl Point14Encoder {
     ) {
         let channel = self.current & 3;
         let first = self.last[channel];
-        let ctx = &mut *self.contexts[channel];
+        let ctx = self.contexts.get(channel);
         let layers = &mut self.layers;
         traits.clear();
 
