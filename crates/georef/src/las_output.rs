@@ -454,7 +454,7 @@ impl RecordPacker {
 
     /// Reserves room in `slab` for `points` more points.
     pub fn reserve(&self, slab: &mut PackedSlab, points: usize) {
-        slab.bytes.reserve(points.saturating_mul(self.record_len()));
+        make_room(&mut slab.bytes, points.saturating_mul(self.record_len()));
     }
 
     /// Packs one point: `xyz` in metres (scaled by the cloud's scale and
@@ -527,7 +527,7 @@ impl RecordPacker {
                 got: R.saturating_sub(FORMAT6_RECORD_LEN),
             });
         } else {
-            slab.bytes.reserve(points.saturating_mul(R));
+            make_room(&mut slab.bytes, points.saturating_mul(R));
         }
         SlabFiller {
             packer: self,
@@ -631,6 +631,19 @@ impl RecordPacker {
         r[18..20].copy_from_slice(&angle.to_le_bytes());
         r[20..22].copy_from_slice(&fields.point_source_id.to_le_bytes());
         r[22..30].copy_from_slice(&(fields.time_s - self.packing.time_offset).to_le_bytes());
+    }
+}
+
+/// Makes room in `bytes` for `more` bytes. An empty buffer too small (a
+/// recycled slab meeting a larger batch) is replaced by a fresh one an
+/// eighth larger than asked, not grown: growing copies the whole old
+/// allocation into one twice its size, touching up to three times the
+/// pages the records need.
+fn make_room(bytes: &mut Vec<u8>, more: usize) {
+    if bytes.is_empty() && bytes.capacity() < more {
+        *bytes = Vec::with_capacity(more.saturating_add(more / 8));
+    } else {
+        bytes.reserve(more);
     }
 }
 
