@@ -656,11 +656,17 @@ pub fn convert(
     progress: &(dyn Fn(u64) + Sync),
 ) -> Result<ConvertSummary> {
     let leap = rig.time.leap_seconds;
-    let timed = timed_navigation(rig, navigation)?;
-    let mut clocks = timed.clocks;
+    let TimedNavigation {
+        attitudes,
+        positions,
+        mut clocks,
+    } = timed_navigation(rig, navigation)?;
     let origin = enu_origin(rig, navigation)?;
     let config = track_config(rig, options, origin)?;
-    let track = PoseTrack::new(&config, &timed.attitudes, &timed.positions)?;
+    let track = PoseTrack::new(&config, &attitudes, &positions)?;
+    // The retimed copy is not needed past the track (an hour at 100 Hz is
+    // ~40 MB of samples): freed before the points stream.
+    drop((attitudes, positions));
 
     let model = options
         .model

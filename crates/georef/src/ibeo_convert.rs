@@ -327,6 +327,8 @@ pub fn convert_ibeo(
     let mut config = TrackConfig::from_rig(rig, origin)?;
     config.position_interp = options.position;
     let track = PoseTrack::new(&config, &attitudes, &positions)?;
+    // Freed before the points stream (see `convert`).
+    drop((attitudes, positions));
 
     let lidar_clock = match rig.time.lidar {
         ClockSource::Host => Some(ibeo_clock(
