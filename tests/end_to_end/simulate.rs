@@ -58,6 +58,35 @@ fn simulate_short_straight_writes_every_file_and_a_json_summary() {
     ]));
     assert!(info.to_string().contains("VLP-16"), "{info}");
 
+    // --no-truth-points: the same returns counted, none written, the logs
+    // the same bytes.
+    let lean = dir.path().join("lean");
+    let lean_summary = json_stdout(&run(&[
+        "simulate",
+        scene.to_str().unwrap(),
+        "-o",
+        lean.to_str().unwrap(),
+        "--seed",
+        "7",
+        "--duration",
+        "0.5",
+        "--no-truth-points",
+        "--json",
+    ]));
+    assert_eq!(lean_summary["lidar_returns"], summary["lidar_returns"]);
+    assert_eq!(
+        std::fs::metadata(lean.join("truth_points.bin"))
+            .unwrap()
+            .len(),
+        0
+    );
+    for name in ["lidar.pcap", "session.mcap", "imu.mip", "gnss.sbp"] {
+        assert!(
+            std::fs::read(out.join(name)).unwrap() == std::fs::read(lean.join(name)).unwrap(),
+            "{name} differs with --no-truth-points"
+        );
+    }
+
     // Human summary without --json; a scene typo is a runtime error (exit 1).
     let human = run(&[
         "simulate",

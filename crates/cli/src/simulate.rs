@@ -37,6 +37,12 @@ pub struct SimulateArgs {
     /// Simulated time in seconds (overrides the scene's `duration_s`).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// Keep no true point of each LiDAR return: `truth_points.bin` is
+    /// written empty, every other file is the same. For long drives made to
+    /// measure speed and memory (the truth points take ~5 GB of memory and
+    /// 4 GB of disk per 10 minutes).
+    #[arg(long, conflicts_with_all = ["study", "compare_lidars"])]
+    pub no_truth_points: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -61,8 +67,11 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     if let Some(duration) = args.duration {
         scene.duration_s = duration;
     }
-    let simulation =
+    let mut simulation =
         ::simulate::Simulation::new(scene).with_context(|| format!("{}", scene_path.display()))?;
+    if args.no_truth_points {
+        simulation = simulation.without_truth_points();
+    }
     let summary = simulation
         .run(&args.output)
         .with_context(|| format!("simulating into {}", args.output.display()))?;

@@ -134,10 +134,13 @@ pub struct LidarLogs {
     pub data: Vec<TimedMessage>,
     /// 512-byte position packets with $GPRMC, in order.
     pub position: Vec<TimedMessage>,
-    /// The true point of every firing that returned.
+    /// The true point of every firing that returned (empty when the
+    /// simulation keeps no truth points).
     pub truth: Vec<TruthPoint>,
     /// Firings simulated (returned or not).
     pub firings: u64,
+    /// Firings that returned (= `truth.len()` when truth points are kept).
+    pub returns: u64,
 }
 
 /// What the GNSS receiver produced.
@@ -324,6 +327,8 @@ pub struct Simulation {
     since_hour_s: f64,
     hour_start_unix_s: f64,
     unix_start_ns: i64,
+    /// Whether the true point of every LiDAR return is kept and written.
+    keep_truth_points: bool,
 }
 
 fn v3(a: [f64; 3]) -> Vector3<f64> {
@@ -347,6 +352,25 @@ fn wrap_pi(a: f64) -> f64 {
 }
 
 impl Simulation {
+    /// The same simulation without the true point of every LiDAR return:
+    /// `truth_points.bin` is written empty (and `truth.toml` counts 0
+    /// points), the logs and every other file are the same. For long drives
+    /// made to measure speed and memory, where the truth points would take
+    /// about 5 GB of memory and 4 GB of disk per 10 minutes.
+    ///
+    /// ```
+    /// let mut scene = simulate::Scene::from_toml_str(include_str!(
+    ///     "../../../tests/fixtures/scenes/rover_figure8.toml"
+    /// )).unwrap();
+    /// scene.duration_s = 0.5;
+    /// let logs = simulate::Simulation::new(scene).unwrap().without_truth_points().simulate_lidar();
+    /// assert!(logs.truth.is_empty() && logs.returns > 0);
+    /// ```
+    pub fn without_truth_points(mut self) -> Simulation {
+        self.keep_truth_points = false;
+        self
+    }
+
     /// Prepares a (validated) scene.
     pub fn new(scene: Scene) -> Result<Simulation> {
         scene.validate()?;
@@ -382,6 +406,7 @@ impl Simulation {
             base,
             start_gps_s,
             since_hour_s,
+            keep_truth_points: true,
             hour_start_unix_s: hour_start_unix as f64,
             unix_start_ns,
             scene,
@@ -481,8 +506,10 @@ impl Simulation {
         let lidar_q = UnitQuaternion::from_rotation_matrix(&self.lidar_rotation);
         let mut rng = SplitMix64::for_stream(self.scene.seed, STREAM_LIDAR);
         let mut mirror_rng = SplitMix64::for_stream(self.scene.seed, STREAM_LIDAR_MIRROR);
-        let mut truth = Vec::with_capacity(packets * 384);
+        let keep_truth = self.keep_truth_points;
+        let mut truth = Vec::with_capacity(if keep_truth { packets * 384 } else { 0 });
         let mut firings = 0u64;
+        let mut returns = 0u64;
         let angle_sigma = cfg.angle_noise_deg.to_radians();
         let since_hour = self.since_hour_s;
         let scene_fn = |g: &FiringGeometry| -> [Option<Echo>; 2] {
@@ -531,13 +558,16 @@ impl Simulation {
                 }
             }
             let range = hit.distance_m + rng.gaussian(cfg.range_noise_m);
-            truth.push(TruthPoint {
-                time_gps_s: self.start_gps_s + tau,
-                position: ray.at(hit.distance_m),
-                laser: g.laser as u16,
-                surface: hit.surface,
-                ghost,
-            });
+            returns += 1;
+            if keep_truth {
+                truth.push(TruthPoint {
+                    time_gps_s: self.start_gps_s + tau,
+                    position: ray.at(hit.distance_m),
+                    laser: g.laser as u16,
+                    surface: hit.surface,
+                    ghost,
+                });
+            }
             [
                 Some(Echo {
                     range_m: range,
@@ -619,6 +649,7 @@ impl Simulation {
             position,
             truth,
             firings,
+            returns,
         }
     }
 
@@ -1010,7 +1041,7 @@ impl Simulation {
             lidar_data_packets: logs.lidar.data.len() as u64,
             lidar_position_packets: logs.lidar.position.len() as u64,
             lidar_firings: logs.lidar.firings,
-            lidar_returns: logs.lidar.truth.len() as u64,
+            lidar_returns: logs.lidar.returns,
             imu_packets: logs.imu.len() as u64,
             gnss_epochs: logs.gnss.epochs,
             gnss_epochs_with_fix: logs.gnss.epochs_with_fix,

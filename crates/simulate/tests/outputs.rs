@@ -62,6 +62,44 @@ fn read_dir(dir: &Path) -> BTreeMap<String, Vec<u8>> {
 }
 
 #[test]
+fn without_truth_points_every_other_file_is_the_same() {
+    let (kept, dropped) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let with = Simulation::new(noisy_rover(7))
+        .unwrap()
+        .run(kept.path())
+        .unwrap();
+    let without = Simulation::new(noisy_rover(7))
+        .unwrap()
+        .without_truth_points()
+        .run(dropped.path())
+        .unwrap();
+    let (a, b) = (read_dir(kept.path()), read_dir(dropped.path()));
+    assert_eq!(a.keys().collect::<Vec<_>>(), b.keys().collect::<Vec<_>>());
+    for (name, bytes) in &a {
+        match name.as_str() {
+            "truth_points.bin" => {
+                assert!(bytes.len() > 1000 * 39, "the kept truth has points");
+                assert!(b[name].is_empty(), "no truth point is written");
+            }
+            "truth.toml" => {
+                let counted = |text: &[u8]| {
+                    toml::from_str::<TruthFile>(std::str::from_utf8(text).unwrap())
+                        .unwrap()
+                        .truth_points
+                        .count
+                };
+                assert_eq!(counted(bytes), with.lidar_returns);
+                assert_eq!(counted(&b[name]), 0);
+            }
+            _ => assert!(bytes == &b[name], "{name} differs without truth points"),
+        }
+    }
+    // The returns are still counted.
+    assert_eq!(with.lidar_returns, without.lidar_returns);
+    assert!(with.lidar_returns > 1000);
+}
+
+#[test]
 fn same_seed_same_bytes_other_seed_other_noise() {
     let (a, b, c) = (
         tempfile::tempdir().unwrap(),
