@@ -159,12 +159,28 @@ pub fn scan_capture_with_progress(
     Ok(scanner.finish(&walk))
 }
 
+/// Channels of `packet` with a return (a non-zero distance), counted in
+/// one pass of straight loops the compiler vectorises.
+fn returns_in(packet: &DataPacket) -> u64 {
+    let mut returns = 0u32;
+    for block in &packet.blocks {
+        for channel in &block.channels {
+            returns += u32::from(channel.distance.get() != 0);
+        }
+    }
+    u64::from(returns)
+}
+
 /// The scan of a capture built one payload at a time, in stream order: what
 /// [`scan_capture`] does over a file, and what a live georeferencer does as
 /// the packets arrive, so both decide the model and the hour identically.
 #[derive(Debug, Clone)]
 pub struct CaptureScanner {
     scan: CaptureScan,
+    /// Data packets by return-mode byte (folded into
+    /// [`CaptureScan::return_modes`] at the end: a map entry per packet
+    /// cost more than the rest of the scan's work on it).
+    return_mode_bytes: Box<[u64; 256]>,
     detection: Vec<Vec<u8>>,
     tracker: HourTracker,
     // Host receive times of the data packets of each counter hour (index =
@@ -205,6 +221,7 @@ impl CaptureScanner {
                 counter_wraps: 0,
                 container_error: None,
             },
+            return_mode_bytes: Box::new([0; 256]),
             detection: Vec::new(),
             tracker: HourTracker::new(0.0),
             hour_host_ns: Vec::new(),
@@ -229,16 +246,8 @@ impl CaptureScanner {
                     scan.bad_data_packets += 1;
                     return;
                 };
-                *scan
-                    .return_modes
-                    .entry(vlp16::ReturnMode::from_byte(packet.return_mode).name())
-                    .or_default() += 1;
-                scan.returns += packet
-                    .blocks
-                    .iter()
-                    .flat_map(|b| b.channels.iter())
-                    .filter(|c| c.distance.get() != 0)
-                    .count() as u64;
+                self.return_mode_bytes[usize::from(packet.return_mode)] += 1;
+                scan.returns += returns_in(packet);
                 let us = packet.timestamp_us();
                 let t = self.tracker.hour_of(us) + f64::from(us) * 1e-6;
                 if let Some(host) = payload.host_time_ns {
@@ -341,6 +350,14 @@ impl CaptureScanner {
     /// The scan of everything fed, with the walk's container and counts.
     pub fn finish(mut self, walk: &InputWalk) -> CaptureScan {
         let scan = &mut self.scan;
+        for (byte, &packets) in self.return_mode_bytes.iter().enumerate() {
+            if packets > 0 {
+                *scan
+                    .return_modes
+                    .entry(vlp16::ReturnMode::from_byte(byte as u8).name())
+                    .or_default() += packets;
+            }
+        }
         if scan.model.is_none() && !self.detection.is_empty() {
             let views: Vec<&DataPacket> = self
                 .detection
@@ -475,7 +492,65 @@ fn gaps_in(packets: &[&DataPacket], period_us: f64) -> Vec<PacketGap> {
 
 #[cfg(test)]
 mod tests {
-    use super::fix_hour_index;
+    use super::{CaptureScanner, fix_hour_index};
+    use crate::velodyne_input::{Container, InputCounts, InputWalk, PayloadKind, VelodynePayload};
+    use vlp16::encode::{DataPacketBuilder, FiringRecord};
+    use vlp16::{Model, ReturnMode};
+
+    #[test]
+    fn returns_and_return_modes_are_counted_per_packet() {
+        // Packets in two modes, each with a known number of non-zero
+        // distances (block b, channel c returns when (b + c) % 3 == 0).
+        let mut scanner = CaptureScanner::new();
+        let mut expected_returns = 0u64;
+        for (i, mode) in [
+            ReturnMode::Strongest,
+            ReturnMode::Dual,
+            ReturnMode::Strongest,
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let mut builder = DataPacketBuilder::new(Model::Vlp16, mode);
+            builder.set_timestamp_us(1_000 + 1_327 * i as u32);
+            for block in 0..12 {
+                builder.set_block_azimuth(block, (block * 20) as u16);
+                for channel in 0..32 {
+                    let distance = if (block + channel + i) % 3 == 0 {
+                        500
+                    } else {
+                        0
+                    };
+                    expected_returns += u64::from(distance != 0);
+                    builder.set_record(
+                        block,
+                        channel,
+                        FiringRecord {
+                            distance,
+                            reflectivity: 7,
+                        },
+                    );
+                }
+            }
+            let bytes = builder.to_bytes();
+            scanner.push(&VelodynePayload {
+                kind: PayloadKind::Data,
+                bytes: &bytes,
+                host_time_ns: None,
+                record_index: i as u64,
+                offset: 0,
+            });
+        }
+        let scan = scanner.finish(&InputWalk {
+            container: Container::Pcap,
+            counts: InputCounts::default(),
+            container_error: None,
+        });
+        assert_eq!(scan.returns, expected_returns);
+        assert_eq!(scan.return_modes.len(), 2);
+        assert_eq!(scan.return_modes["strongest"], 2);
+        assert_eq!(scan.return_modes["dual"], 1);
+    }
 
     #[test]
     fn regression_fix_after_the_top_of_hour_wrap_belongs_to_its_own_hour() {
