@@ -16,6 +16,7 @@
 //! counted, never extrapolated.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use nalgebra::{Rotation3, Vector3};
 use vlp16::{
@@ -239,14 +240,14 @@ pub struct GeorefChain {
 }
 
 /// The georeferencing chain on one trajectory: `convert`'s stage.
-pub struct GeorefStage<'a> {
-    /// The trajectory.
-    pub track: &'a PoseTrack,
+pub struct GeorefStage {
+    /// The trajectory (shared with the tasks in flight).
+    pub track: Arc<PoseTrack>,
     /// The chain.
     pub chain: GeorefChain,
 }
 
-impl PointStage for GeorefStage<'_> {
+impl PointStage for GeorefStage {
     fn process(
         &self,
         batch: &PointBatch,
@@ -254,7 +255,7 @@ impl PointStage for GeorefStage<'_> {
         out: &mut PackedSlab,
         drops: &mut StageDrops,
     ) {
-        self.chain.process(self.track, batch, packer, out, drops);
+        self.chain.process(&self.track, batch, packer, out, drops);
     }
 }
 
@@ -663,7 +664,7 @@ pub fn convert(
     } = timed_navigation(rig, navigation)?;
     let origin = enu_origin(rig, navigation)?;
     let config = track_config(rig, options, origin)?;
-    let track = PoseTrack::new(&config, &attitudes, &positions)?;
+    let track = Arc::new(PoseTrack::new(&config, &attitudes, &positions)?);
     // The retimed copy is not needed past the track (an hour at 100 Hz is
     // ~40 MB of samples): freed before the points stream.
     drop((attitudes, positions));
@@ -695,7 +696,7 @@ pub fn convert(
 
     let frame = setup.chain.frame.clone();
     let stage = GeorefStage {
-        track: &track,
+        track: Arc::clone(&track),
         chain: setup.chain,
     };
     let result = pipeline::run(
@@ -703,7 +704,7 @@ pub fn convert(
         options.input,
         &setup.decoder,
         packet_clock,
-        &stage,
+        stage,
         setup.cloud_options,
         output,
         progress,

@@ -109,4 +109,10 @@ pub enum Error {
     /// The input holds nothing this operation can use.
     #[error("{0}")]
     NoData(String),
+    /// A worker job panicked (a bug); the run stopped without output.
+    #[error("{what} panicked; no output written")]
+    Panicked {
+        /// Which job.
+        what: &'static str,
+    },
 }

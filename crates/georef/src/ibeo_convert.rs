@@ -260,7 +260,7 @@ fn returns_of(scan: &LuxPointBatch, i: usize) -> u8 {
 /// chain, then re-packed with the LUX's attributes.
 fn georeference_scan(
     scan: &PendingScan,
-    stage: &GeorefStage<'_>,
+    stage: &GeorefStage,
     repacker: &LuxRepacker,
     leap: i32,
     offset_s: f64,
@@ -326,7 +326,7 @@ pub fn convert_ibeo(
     let origin = enu_origin(rig, navigation)?;
     let mut config = TrackConfig::from_rig(rig, origin)?;
     config.position_interp = options.position;
-    let track = PoseTrack::new(&config, &attitudes, &positions)?;
+    let track = std::sync::Arc::new(PoseTrack::new(&config, &attitudes, &positions)?);
     // Freed before the points stream (see `convert`).
     drop((attitudes, positions));
 
@@ -365,7 +365,7 @@ pub fn convert_ibeo(
         offset: cloud_options.offset,
     };
     let stage = GeorefStage {
-        track: &track,
+        track: std::sync::Arc::clone(&track),
         chain: GeorefChain {
             mount: rig.lidar.mount_rotation(),
             lever_arm_m: Vector3::from(rig.lidar.lever_arm_m),

@@ -6,7 +6,7 @@
 //! Every message is fed in the order it is written to the MCAP file, so the
 //! navigation ([`SessionNavigation`]) and the capture scan
 //! ([`CaptureScanner`]) see what `convert` reads, in the same order; the
-//! packets go through the same [`PacketPipeline`] (same chunks, same tasks)
+//! packets go through the same [`PacketPipeline`] (same tasks)
 //! and the same per-point chain ([`GeorefChain`]). What differs is only
 //! *when* things are decided:
 //!
@@ -34,24 +34,20 @@
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, RwLock};
+use std::sync::Arc;
 
 use sensors::mcap::SessionStream;
-use vlp16::PointBatch;
 use vlp16::packet::{DATA_PACKET_SIZE, DataPacket, POSITION_PACKET_SIZE};
 
 use crate::capture_scan::CaptureScanner;
 use crate::convert::{
-    ConvertOptions, ConvertSummary, DROP_FIX, DROP_GAP, DROP_OUTSIDE, GeorefChain, HourSource,
+    ConvertOptions, ConvertSummary, DROP_FIX, DROP_GAP, DROP_OUTSIDE, GeorefStage, HourSource,
     LidarSetup, POSE_SPAN_S, enu_origin, timed_navigation,
 };
 use crate::error::{Error, Result};
 use crate::geodesy::Geodetic;
-use crate::las_output::{PackedSlab, RecordPacker};
 use crate::navigation::SessionNavigation;
-use crate::pipeline::{
-    DecodedPackets, PacketClock, PacketPipeline, PacketTimer, PointStage, StageDrops,
-};
+use crate::pipeline::{DecodedPackets, PacketClock, PacketPipeline, PacketTimer};
 use crate::rig::{ClockSource, Rig};
 use crate::trajectory::{PoseTrack, TrackConfig};
 use crate::velodyne_input::{Container, InputCounts, InputWalk, PayloadKind, VelodynePayload};
@@ -86,37 +82,6 @@ impl Default for LiveOptions {
     }
 }
 
-/// The per-point stage of a live run: the georeferencing chain on a
-/// trajectory that is replaced as it grows (read once at the start of each
-/// task).
-pub struct LiveStage {
-    track: RwLock<Arc<PoseTrack>>,
-    chain: GeorefChain,
-}
-
-impl LiveStage {
-    fn current(&self) -> Arc<PoseTrack> {
-        Arc::clone(&self.track.read().unwrap_or_else(|e| e.into_inner()))
-    }
-
-    fn replace(&self, track: Arc<PoseTrack>) {
-        *self.track.write().unwrap_or_else(|e| e.into_inner()) = track;
-    }
-}
-
-impl PointStage for LiveStage {
-    fn process(
-        &self,
-        batch: &PointBatch,
-        packer: &RecordPacker,
-        out: &mut PackedSlab,
-        drops: &mut StageDrops,
-    ) {
-        let track = self.current();
-        self.chain.process(&track, batch, packer, out, drops);
-    }
-}
-
 /// A data packet waiting for the trajectory (or for the run to start).
 struct HeldPacket {
     bytes: Vec<u8>,
@@ -137,7 +102,9 @@ struct Decisions {
 }
 
 struct Running {
-    pipeline: PacketPipeline<LiveStage>,
+    /// On the latest trajectory: a task in flight keeps the one current
+    /// when it was handed over (one that covers its packets).
+    pipeline: PacketPipeline<GeorefStage>,
     timer: PacketTimer,
     decisions: Decisions,
     config: TrackConfig,
@@ -156,12 +123,13 @@ pub struct LiveProgress {
     pub points_written: u64,
     /// Data packets waiting for the trajectory (or for the start).
     pub packets_held: usize,
-    /// Delay between the receipt of the oldest packet of the last chunk and
-    /// its points reaching the writer, seconds (host clock).
+    /// Delay between the receipt of the oldest packet of the last task
+    /// written and its points reaching the writer (as the feeding side
+    /// learns it), seconds (host clock).
     pub last_latency_s: Option<f64>,
     /// The largest such delay so far, seconds.
     pub max_latency_s: Option<f64>,
-    /// Mean of those delays over the chunks so far, seconds.
+    /// Mean of those delays so far (one per push that saw tasks written), seconds.
     pub mean_latency_s: Option<f64>,
 }
 
@@ -464,8 +432,8 @@ impl LiveGeoreferencer {
     ) -> Result<()> {
         let setup = LidarSetup::new(&self.rig, &self.options.convert, model, origin)?;
         let track = Arc::new(track);
-        let stage = LiveStage {
-            track: RwLock::new(Arc::clone(&track)),
+        let stage = GeorefStage {
+            track: Arc::clone(&track),
             chain: setup.chain.clone(),
         };
         let pipeline = PacketPipeline::new(
@@ -509,7 +477,11 @@ impl LiveGeoreferencer {
             ));
         }
         let track = Arc::new(track);
-        r.pipeline.stage().replace(Arc::clone(&track));
+        let chain = r.pipeline.stage().chain.clone();
+        r.pipeline.replace_stage(GeorefStage {
+            track: Arc::clone(&track),
+            chain,
+        });
         r.track = track;
     }
 

@@ -1,19 +1,19 @@
 //! The parallel packet pipeline shared by `decode` and `convert`.
 //!
-//! Data packets are gathered in order into a reused buffer; every
-//! [`CHUNK_PACKETS`] packets the chunk is split into tasks of
-//! [`TASK_PACKETS`] that rayon decodes in parallel, each with its neighbours
-//! as context for the rotor fit (so results do not depend on chunking). Each
-//! task hands its points to a [`PointStage`] (sensor frame for `decode`, the
-//! georeferencing chain for `convert`), and the ordered slabs go through a
-//! bounded channel to one writer thread: memory stays bounded whatever the
-//! input length.
+//! Data packets are gathered in order; every [`TASK_PACKETS`] packets
+//! (with their neighbours as context for the rotor fit, so results do not
+//! depend on task boundaries) become one task that rayon runs while the
+//! feeding thread goes on gathering: the pool streams instead of waiting at
+//! a fork-join barrier. Each task hands its points to a [`PointStage`]
+//! (sensor frame for `decode`, the georeferencing chain for `convert`), and
+//! one writer thread writes the slabs strictly in input order. At most
+//! [`TASKS_IN_FLIGHT`] tasks are ahead of the writer: memory stays bounded
+//! whatever the input length.
 
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use rayon::prelude::*;
 use vlp16::decoder::MAX_FIT_PACKETS;
 use vlp16::packet::DATA_PACKET_SIZE;
 use vlp16::{DataPacket, DecodeCounts, Decoder, PointBatch};
@@ -26,18 +26,25 @@ use crate::las_output::{
 use crate::time_sync::MappedPacketClock;
 use crate::velodyne_input::{InputOptions, PayloadKind, VelodynePayload, for_each_payload};
 
-/// Packets decoded per parallel task.
+/// Packets decoded per parallel task (the slabs' boundaries: the cloud does
+/// not depend on them, but they stay fixed so that runs are reproducible).
 pub const TASK_PACKETS: usize = 256;
-/// Packets gathered before the tasks are handed to the thread pool.
-pub const CHUNK_PACKETS: usize = 4 * TASK_PACKETS;
+/// Tasks handed to the thread pool whose slabs are not written yet, at
+/// most: enough to keep every worker busy while the feeding thread gathers
+/// the next task and the writer writes, few enough that memory stays a few
+/// slabs whatever the input length.
+pub const TASKS_IN_FLIGHT: usize = 6;
 /// Written slabs kept for reuse by the tasks.
 const RECYCLED_SLABS: usize = 16;
+/// Packet buffers of finished tasks kept for reuse by the feeding thread.
+const SPARE_ARENAS: usize = TASKS_IN_FLIGHT + 2;
 
 /// Counters a [`PointStage`] keeps: points it dropped, by reason index.
 pub type StageDrops = [u64; 4];
 
 /// What happens to decoded sensor-frame points before they are written.
-pub trait PointStage: Sync {
+/// Stages run on the thread pool's workers, several tasks at once.
+pub trait PointStage: Send + Sync {
     /// Packs the points of `batch` that survive the stage into `out` with
     /// `packer` (made from the cloud's options), counting the others in
     /// `drops` (indices are the stage's own reasons).
@@ -71,7 +78,8 @@ pub struct PipelineSummary {
     pub stage_drops: StageDrops,
     /// Data packets skipped as corrupt (bad block flag or azimuth).
     pub bad_packets: u64,
-    /// The first corrupt packet: record index, byte offset, reason.
+    /// The first corrupt packet in input order: record index, byte offset,
+    /// reason.
     pub first_bad_packet: Option<(u64, u64, String)>,
     /// First and last firing time of the decoded points, seconds on the
     /// pipeline's time scale.
@@ -82,17 +90,43 @@ pub struct PipelineSummary {
     pub container_error: Option<String>,
 }
 
+impl PipelineSummary {
+    fn empty() -> PipelineSummary {
+        PipelineSummary {
+            counts: DecodeCounts::default(),
+            stage_drops: [0; 4],
+            bad_packets: 0,
+            first_bad_packet: None,
+            time_span_s: None,
+            cloud: CloudSummary {
+                points: 0,
+                min: [f64::NAN; 3],
+                max: [f64::NAN; 3],
+            },
+            container_error: None,
+        }
+    }
+}
+
 /// Where a gathered data packet came from, and its hour.
 #[derive(Debug, Clone, Copy)]
 struct PacketOrigin {
+    /// Position among the data payloads pushed (corrupt ones included).
+    seq: u64,
     record_index: u64,
     offset: u64,
     host_time_ns: Option<i64>,
     hour_base_s: f64,
 }
 
-/// Data packets gathered for decoding, copied into one reused buffer (MCAP
-/// payloads live in a decompression buffer that the next message reuses).
+/// A corrupt data packet: its position among the data payloads pushed, and
+/// what the summary reports (record index, byte offset, reason).
+type BadPacket = (u64, (u64, u64, String));
+
+/// Data packets gathered for decoding, copied into one buffer (MCAP payloads
+/// live in a decompression buffer that the next message reuses). Each task
+/// takes the buffer of its packets (with the rotor fit's context on both
+/// sides) and hands it back when decoded.
 #[derive(Debug, Default)]
 struct PacketArena {
     bytes: Vec<u8>,
@@ -109,9 +143,17 @@ impl PacketArena {
         self.origins.len()
     }
 
-    fn drop_front(&mut self, n: usize) {
-        self.bytes.drain(..n * DATA_PACKET_SIZE);
-        self.origins.drain(..n);
+    fn clear(&mut self) {
+        self.bytes.clear();
+        self.origins.clear();
+    }
+
+    /// Appends the packets of `other` from index `from` on.
+    fn extend_from(&mut self, other: &PacketArena, from: usize) {
+        let from = from.min(other.len());
+        self.bytes
+            .extend_from_slice(other.bytes.get(from * DATA_PACKET_SIZE..).unwrap_or(&[]));
+        self.origins.extend_from_slice(&other.origins[from..]);
     }
 
     fn views(&self) -> Vec<&DataPacket> {
@@ -195,7 +237,7 @@ impl PacketTimer {
     }
 }
 
-/// Data packets a [`PacketPipeline::push`] handed to the cloud writer.
+/// Data packets a [`PacketPipeline::push`] saw written to the cloud.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct DecodedPackets {
     /// How many.
@@ -206,11 +248,48 @@ pub struct DecodedPackets {
     pub oldest_host_ns: Option<i64>,
 }
 
-/// The pipeline, fed one payload at a time: data packets are gathered and
-/// every [`CHUNK_PACKETS`] (plus the rotor fit's context) decoded in
-/// parallel tasks, handed to the stage, and the slabs written in order by a
-/// writer thread. The cloud does not depend on how the payloads arrive (one
-/// by one, from a file walk, live): chunk and task boundaries count packets.
+/// What a task needs besides its packets and the stage.
+struct TaskContext {
+    decoder: Decoder,
+    packer: RecordPacker,
+    /// Written slabs, for the tasks to pack into.
+    recycle: crossbeam_channel::Receiver<PackedSlab>,
+    /// Packet buffers of decoded tasks, back to the feeding thread.
+    spare_arenas: crossbeam_channel::Sender<PacketArena>,
+}
+
+/// What a task counted, sent on by the writer once its slab is written.
+#[derive(Debug)]
+struct TaskTally {
+    packets: usize,
+    points: u64,
+    counts: DecodeCounts,
+    drops: StageDrops,
+    span: Option<(f64, f64)>,
+    bad: u64,
+    first_bad: Option<BadPacket>,
+    oldest_host_ns: Option<i64>,
+}
+
+/// A task's slab and tally (`Err` if it panicked), and its place in the
+/// cloud.
+struct TaskResult {
+    seq: u64,
+    output: std::result::Result<(PackedSlab, TaskTally), ()>,
+}
+
+fn writer_stopped() -> Error {
+    Error::NoData("the cloud writer stopped early".into())
+}
+
+/// The pipeline, fed one payload at a time: data packets are gathered, and
+/// every [`TASK_PACKETS`] (plus the rotor fit's context on each side) are
+/// handed to the thread pool as one task while the feeding thread goes on
+/// gathering (at most [`TASKS_IN_FLIGHT`] tasks ahead of the writer); each
+/// task decodes its packets and hands the points to the stage, and one
+/// writer thread writes the slabs strictly in input order. The cloud does
+/// not depend on how the payloads arrive (one by one, from a file walk,
+/// live): task boundaries count packets.
 ///
 /// ```
 /// use georef::las_output::CloudOptions;
@@ -233,22 +312,33 @@ pub struct DecodedPackets {
 /// assert_eq!(summary.counts.packets, 1);
 /// # std::fs::remove_dir_all(&dir).unwrap();
 /// ```
-pub struct PacketPipeline<S: PointStage> {
-    decoder: Decoder,
-    stage: S,
+pub struct PacketPipeline<S: PointStage + 'static> {
+    tasks: Arc<TaskContext>,
+    stage: Arc<S>,
     timer: PacketTimer,
     context: usize,
-    packer: RecordPacker,
+    /// The packets of the next task, after the context it keeps from the
+    /// previous one.
     pending: PacketArena,
     first_undecoded: usize,
+    /// Data payloads pushed so far (the input order of corrupt packets).
+    pushed: u64,
+    /// Tasks handed to the pool.
+    submitted: u64,
+    /// Tasks whose slab the writer wrote (their tallies are in `summary`).
+    noted: u64,
     summary: PipelineSummary,
-    sender: Option<crossbeam_channel::Sender<Vec<PackedSlab>>>,
-    recycle: crossbeam_channel::Receiver<PackedSlab>,
+    first_bad_seq: Option<u64>,
+    /// Written since the last [`push`](Self::push) returned.
+    fresh: Option<DecodedPackets>,
+    spare_arenas: crossbeam_channel::Receiver<PacketArena>,
+    results: Option<crossbeam_channel::Sender<TaskResult>>,
+    notes: crossbeam_channel::Receiver<TaskTally>,
     complete: Arc<AtomicBool>,
     writer_thread: Option<std::thread::JoinHandle<Result<CloudSummary>>>,
 }
 
-impl<S: PointStage> PacketPipeline<S> {
+impl<S: PointStage + 'static> PacketPipeline<S> {
     /// Starts a pipeline writing its cloud to `output` (a temporary file
     /// until [`finish`](Self::finish) renames it).
     pub fn new(
@@ -265,27 +355,53 @@ impl<S: PointStage> PacketPipeline<S> {
             / 2
             + 1;
         let packer = RecordPacker::new(&cloud_options);
-        let (sender, receiver) = crossbeam_channel::bounded::<Vec<PackedSlab>>(2);
+        // Unbounded, but never holding more than the tasks in flight.
+        let (results, receiver) = crossbeam_channel::unbounded::<TaskResult>();
+        let (note_sender, notes) = crossbeam_channel::unbounded::<TaskTally>();
         // Written slabs go back to the tasks, their buffers reused (no page
         // faults on fresh allocations).
         let (recycle_sender, recycle) = crossbeam_channel::unbounded::<PackedSlab>();
-        // Set only when every packet was read and sent: a run that fails part
-        // way leaves no half cloud behind (the unfinished writer removes its
-        // partial file when dropped).
+        let (spare_sender, spare_arenas) = crossbeam_channel::unbounded::<PacketArena>();
+        // Set only when every packet was read and handed over: a run that
+        // fails part way leaves no half cloud behind (the unfinished writer
+        // removes its partial file when dropped).
         let complete = Arc::new(AtomicBool::new(false));
         let mut writer = CloudWriter::create(output, cloud_options)?;
         let writer_thread = {
             let complete = Arc::clone(&complete);
             std::thread::spawn(move || -> Result<CloudSummary> {
-                for slabs in receiver {
-                    for slab in slabs {
+                // Results that came before the one written next, by place.
+                let mut waiting: std::collections::VecDeque<Option<(PackedSlab, TaskTally)>> =
+                    std::collections::VecDeque::new();
+                let mut next = 0u64;
+                // Ends when the feeding side and every task let go.
+                for result in receiver {
+                    let Ok(output) = result.output else {
+                        return Err(Error::Panicked {
+                            what: "a packet decoding task",
+                        });
+                    };
+                    // Below TASKS_IN_FLIGHT: no task is handed over before
+                    // the one that many places earlier is written.
+                    let place =
+                        usize::try_from(result.seq.saturating_sub(next)).unwrap_or(usize::MAX);
+                    if waiting.len() <= place {
+                        waiting.resize_with(place + 1, || None);
+                    }
+                    waiting[place] = Some(output);
+                    while let Some(Some(_)) = waiting.front() {
+                        let Some(Some((slab, tally))) = waiting.pop_front() else {
+                            break;
+                        };
                         writer.write_packed(&slab)?;
+                        next += 1;
                         if recycle_sender.len() < RECYCLED_SLABS {
                             let _ = recycle_sender.send(slab);
                         }
+                        let _ = note_sender.send(tally);
                     }
                 }
-                if complete.load(Ordering::Acquire) {
+                if complete.load(Ordering::Acquire) && waiting.is_empty() {
                     writer.finish()
                 } else {
                     drop(writer);
@@ -296,60 +412,67 @@ impl<S: PointStage> PacketPipeline<S> {
             })
         };
         Ok(PacketPipeline {
-            decoder,
-            stage,
+            tasks: Arc::new(TaskContext {
+                decoder,
+                packer,
+                recycle,
+                spare_arenas: spare_sender,
+            }),
+            stage: Arc::new(stage),
             timer: PacketTimer::new(clock),
             context,
-            packer,
             pending: PacketArena::default(),
             first_undecoded: 0,
-            summary: PipelineSummary {
-                counts: DecodeCounts::default(),
-                stage_drops: [0; 4],
-                bad_packets: 0,
-                first_bad_packet: None,
-                time_span_s: None,
-                cloud: CloudSummary {
-                    points: 0,
-                    min: [f64::NAN; 3],
-                    max: [f64::NAN; 3],
-                },
-                container_error: None,
-            },
-            sender: Some(sender),
-            recycle,
+            pushed: 0,
+            submitted: 0,
+            noted: 0,
+            summary: PipelineSummary::empty(),
+            first_bad_seq: None,
+            fresh: None,
+            spare_arenas,
+            results: Some(results),
+            notes,
             complete,
             writer_thread: Some(writer_thread),
         })
     }
 
-    /// The stage (e.g. to give a live stage a longer trajectory).
+    /// The stage the next tasks get.
     pub fn stage(&self) -> &S {
         &self.stage
     }
 
-    /// Counts so far (the cloud's are filled in by [`finish`](Self::finish)).
+    /// Replaces the stage (e.g. a live stage on a longer trajectory): the
+    /// packets not yet handed to the pool go through `stage`; tasks already
+    /// handed over keep the stage they were given, so each packet meets the
+    /// stage that was current when its task was complete, whatever the
+    /// pool's timing.
+    pub fn replace_stage(&mut self, stage: S) {
+        self.stage = Arc::new(stage);
+    }
+
+    /// Counts of the tasks written so far and of the corrupt packets pushed
+    /// (the cloud's are filled in by [`finish`](Self::finish)).
     pub fn summary(&self) -> &PipelineSummary {
         &self.summary
     }
 
     /// Feeds one payload (position packets are ignored; a corrupt data
-    /// packet is counted and skipped). Returns the packets this call
-    /// decoded and handed to the writer, when a chunk was complete.
+    /// packet is counted and skipped). Returns the packets whose points the
+    /// writer wrote since the last call, if any. Blocks only while
+    /// [`TASKS_IN_FLIGHT`] tasks wait for the writer.
     pub fn push(&mut self, payload: &VelodynePayload<'_>) -> Result<Option<DecodedPackets>> {
         if payload.kind != PayloadKind::Data {
             return Ok(None);
         }
+        let seq = self.pushed;
+        self.pushed += 1;
         let packet = match DataPacket::from_bytes(payload.bytes) {
             Ok(p) => p,
             Err(e) => {
                 self.summary.bad_packets += 1;
-                self.summary.first_bad_packet.get_or_insert((
-                    payload.record_index,
-                    payload.offset,
-                    e.to_string(),
-                ));
-                return Ok(None);
+                self.note_bad((seq, (payload.record_index, payload.offset, e.to_string())));
+                return self.take_written();
             }
         };
         let hour_base_s = self.timer.base_of(
@@ -361,78 +484,139 @@ impl<S: PointStage> PacketPipeline<S> {
         self.pending.push(
             payload.bytes,
             PacketOrigin {
+                seq,
                 record_index: payload.record_index,
                 offset: payload.offset,
                 host_time_ns: payload.host_time_ns,
                 hour_base_s,
             },
         );
-        let context = self.context;
-        if self.pending.len() < self.first_undecoded + CHUNK_PACKETS + context {
-            return Ok(None);
+        if self.pending.len() >= self.first_undecoded + TASK_PACKETS + self.context {
+            self.submit(TASK_PACKETS)?;
         }
-        let end = self.pending.len() - context;
-        let decoded = self.decode_until(end)?;
-        let keep_from = end - context.min(end);
-        self.pending.drop_front(keep_from);
-        self.first_undecoded = end - keep_from;
-        Ok(decoded)
+        self.take_written()
     }
 
-    fn decode_until(&mut self, end: usize) -> Result<Option<DecodedPackets>> {
+    /// Hands the next `own` gathered packets (fewer at the end) to the pool
+    /// as one task, with the context around them; the context the next
+    /// task needs stays gathered.
+    fn submit(&mut self, own: usize) -> Result<()> {
         let start = self.first_undecoded;
+        let end = start.saturating_add(own).min(self.pending.len());
         if start >= end {
-            return Ok(None);
+            return Ok(());
         }
-        let sender = self
-            .sender
-            .as_ref()
-            .ok_or_else(|| Error::NoData("the cloud writer stopped early".into()))?;
-        let points = decode_range(
-            &self.decoder,
-            &self.stage,
-            &self.packer,
-            &self.recycle,
-            &self.pending,
-            start,
-            end,
-            &mut self.summary,
-            sender,
-        )?;
-        Ok(Some(DecodedPackets {
-            packets: end - start,
-            points,
-            oldest_host_ns: self.pending.origins[start].host_time_ns,
-        }))
+        while self.submitted - self.noted >= TASKS_IN_FLIGHT as u64 {
+            let note = self.wait_for_note()?;
+            self.merge(note);
+        }
+        let results = self.results.clone().ok_or_else(writer_stopped)?;
+        let keep_from = end - self.context.min(end);
+        let mut next = self.spare_arenas.try_recv().unwrap_or_default();
+        next.clear();
+        next.extend_from(&self.pending, keep_from);
+        let packets = std::mem::replace(&mut self.pending, next);
+        self.first_undecoded = end - keep_from;
+        let seq = self.submitted;
+        self.submitted += 1;
+        let tasks = Arc::clone(&self.tasks);
+        let stage = Arc::clone(&self.stage);
+        let job = move || {
+            let output = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                decode_task(&tasks, &*stage, &packets, start..end)
+            }))
+            .map_err(|_| ());
+            if tasks.spare_arenas.len() < SPARE_ARENAS {
+                let _ = tasks.spare_arenas.send(packets);
+            }
+            // The writer is gone only when the run failed.
+            let _ = results.send(TaskResult { seq, output });
+        };
+        if rayon::current_thread_index().is_some() {
+            // Fed from a worker of a pool (inside a parallel loop): waiting
+            // below for a task queued behind this very thread would never
+            // end, so the task runs here.
+            job();
+        } else {
+            rayon::spawn(job);
+        }
+        Ok(())
+    }
+
+    /// The next tally from the writer, waiting for it.
+    fn wait_for_note(&self) -> Result<TaskTally> {
+        self.notes.recv().map_err(|_| writer_stopped())
+    }
+
+    /// Adds the tallies the writer sent and returns what was written since
+    /// the last call.
+    fn take_written(&mut self) -> Result<Option<DecodedPackets>> {
+        loop {
+            match self.notes.try_recv() {
+                Ok(note) => self.merge(note),
+                Err(crossbeam_channel::TryRecvError::Empty) => break,
+                Err(crossbeam_channel::TryRecvError::Disconnected) => return Err(writer_stopped()),
+            }
+        }
+        Ok(self.fresh.take())
+    }
+
+    /// Adds a written task's tally (tallies come in input order).
+    fn merge(&mut self, t: TaskTally) {
+        self.noted += 1;
+        let s = &mut self.summary;
+        s.counts.merge(&t.counts);
+        s.bad_packets += t.bad;
+        for (total, d) in s.stage_drops.iter_mut().zip(t.drops) {
+            *total += d;
+        }
+        if let Some((a, b)) = t.span {
+            let span = s.time_span_s.get_or_insert((a, b));
+            span.0 = span.0.min(a);
+            span.1 = span.1.max(b);
+        }
+        if let Some(bad) = t.first_bad {
+            self.note_bad(bad);
+        }
+        let fresh = self.fresh.get_or_insert(DecodedPackets {
+            packets: 0,
+            points: 0,
+            oldest_host_ns: t.oldest_host_ns,
+        });
+        fresh.packets += t.packets;
+        fresh.points += t.points;
+    }
+
+    /// Keeps `bad` as the first corrupt packet if it came before the one
+    /// kept (corrupt packets are found by the feeding thread when they do
+    /// not parse, by the tasks when they do not decode).
+    fn note_bad(&mut self, (seq, bad): BadPacket) {
+        if self.first_bad_seq.is_none_or(|first| seq < first) {
+            self.first_bad_seq = Some(seq);
+            self.summary.first_bad_packet = Some(bad);
+        }
     }
 
     /// Decodes what is left, finishes the cloud (renamed into place) and
     /// returns what the pipeline did; `container_error` is the input's
     /// damage at its end, if any, for the summary.
     pub fn finish(mut self, container_error: Option<String>) -> Result<PipelineSummary> {
-        let end = self.pending.len();
-        if let Err(e) = self.decode_until(end) {
-            return Err(self.fail(e));
+        while self.first_undecoded < self.pending.len() {
+            if let Err(e) = self.submit(TASK_PACKETS) {
+                return Err(self.fail(e));
+            }
         }
         self.complete.store(true, Ordering::Release);
-        self.sender = None;
+        self.results = None;
+        // The writer sends a tally per slab written and stops after the last.
+        while self.noted < self.submitted {
+            match self.wait_for_note() {
+                Ok(note) => self.merge(note),
+                Err(_) => break,
+            }
+        }
         let written = self.join_writer()?;
-        let mut summary = std::mem::replace(
-            &mut self.summary,
-            PipelineSummary {
-                counts: DecodeCounts::default(),
-                stage_drops: [0; 4],
-                bad_packets: 0,
-                first_bad_packet: None,
-                time_span_s: None,
-                cloud: CloudSummary {
-                    points: 0,
-                    min: [f64::NAN; 3],
-                    max: [f64::NAN; 3],
-                },
-                container_error: None,
-            },
-        );
+        let mut summary = std::mem::replace(&mut self.summary, PipelineSummary::empty());
         summary.cloud = written?;
         summary.container_error = container_error;
         Ok(summary)
@@ -440,10 +624,10 @@ impl<S: PointStage> PacketPipeline<S> {
 
     /// Stops without a cloud (the partial file is removed) after the
     /// feeding side's error `e`, and returns the error to report: the
-    /// writer's own (a coordinate out of range, I/O) when it had one — it
-    /// is why a send failed, if one did — else `e`.
+    /// writer's own (a coordinate out of range, I/O, a task's panic) when
+    /// it had one — it is why the writer stopped, if it did — else `e`.
     pub fn fail(mut self, e: Error) -> Error {
-        self.sender = None;
+        self.results = None;
         match self.join_writer() {
             Ok(Err(writer_error)) if !matches!(writer_error, Error::NoData(_)) => writer_error,
             Err(panicked) => panicked,
@@ -461,11 +645,11 @@ impl<S: PointStage> PacketPipeline<S> {
     }
 }
 
-impl<S: PointStage> Drop for PacketPipeline<S> {
+impl<S: PointStage + 'static> Drop for PacketPipeline<S> {
     fn drop(&mut self) {
-        // Unfinished: the writer sees the channel close without `complete`
-        // and removes its partial file.
-        self.sender = None;
+        // Unfinished: the writer sees the channel close (once the tasks in
+        // flight are done) without `complete` and removes its partial file.
+        self.results = None;
         if let Some(t) = self.writer_thread.take() {
             let _ = t.join();
         }
@@ -526,18 +710,18 @@ const READ_AHEAD_BATCHES: usize = 8;
 /// Runs the pipeline over the data packets of `bytes` into a cloud at
 /// `output`, timing packets by `clock`: [`PacketPipeline::push`] for every
 /// data payload of the walk, then [`PacketPipeline::finish`]. `progress` is
-/// told the byte offset reached after each chunk.
+/// told the byte offset reached whenever tasks were written.
 ///
 /// The container is walked (and MCAP chunks decompressed and checked) on a
 /// thread of its own, a few batches ahead, so that reading overlaps the
 /// parallel decoding instead of alternating with it.
 #[allow(clippy::too_many_arguments)]
-pub fn run(
+pub fn run<S: PointStage + 'static>(
     bytes: &[u8],
     input: InputOptions,
     decoder: &Decoder,
     clock: PacketClock,
-    stage: &dyn PointStage,
+    stage: S,
     cloud_options: CloudOptions,
     output: &Path,
     progress: &(dyn Fn(u64) + Sync),
@@ -597,96 +781,59 @@ pub fn run(
     })
 }
 
-/// Decodes `pending[start..end]` in parallel tasks and sends the slabs, in
-/// order; tasks pack into slabs from `recycle` when there is one.
-#[allow(clippy::too_many_arguments)]
-fn decode_range(
-    decoder: &Decoder,
-    stage: &dyn PointStage,
-    packer: &RecordPacker,
-    recycle: &crossbeam_channel::Receiver<PackedSlab>,
-    pending: &PacketArena,
-    start: usize,
-    end: usize,
-    summary: &mut PipelineSummary,
-    sender: &crossbeam_channel::Sender<Vec<PackedSlab>>,
-) -> Result<u64> {
-    if start >= end {
-        return Ok(0);
-    }
-    let views = pending.views();
-    let origins = &pending.origins;
-    let tasks: Vec<(usize, usize)> = (start..end)
-        .step_by(TASK_PACKETS)
-        .map(|a| (a, (a + TASK_PACKETS).min(end)))
-        .collect();
-    struct TaskOutput {
-        points: PackedSlab,
-        counts: DecodeCounts,
-        drops: StageDrops,
-        span: Option<(f64, f64)>,
-        bad: u64,
-        first_bad: Option<(u64, u64, String)>,
-    }
-    let results: Vec<TaskOutput> = tasks
-        .par_iter()
-        .map(|&(a, b)| {
-            // Each worker thread keeps its batch: its pages stay mapped from
-            // task to task (a fresh 3 MB batch per task cost ~10 % of the
-            // run in page faults and page clearing).
-            let mut batch = TASK_BATCH.with(|cell| cell.take());
-            batch.clear();
-            let mut out = TaskOutput {
-                points: recycle.try_recv().unwrap_or_else(|_| packer.slab(0)),
-                counts: DecodeCounts::default(),
-                drops: [0; 4],
-                span: None,
-                bad: 0,
-                first_bad: None,
-            };
-            for i in a..b {
-                match decoder.decode_in_context(&views, i, origins[i].hour_base_s, &mut batch) {
-                    Ok(c) => out.counts.merge(&c),
-                    Err(e) => {
-                        out.bad += 1;
-                        out.first_bad.get_or_insert((
-                            origins[i].record_index,
-                            origins[i].offset,
-                            e.to_string(),
-                        ));
-                    }
-                }
+/// Decodes the packets `own` of `packets` (the others are the rotor fit's
+/// context) and hands their points to `stage`: the task's slab and tally.
+fn decode_task<S: PointStage + ?Sized>(
+    tasks: &TaskContext,
+    stage: &S,
+    packets: &PacketArena,
+    own: std::ops::Range<usize>,
+) -> (PackedSlab, TaskTally) {
+    let views = packets.views();
+    let origins = &packets.origins;
+    // Each worker thread keeps its batch: its pages stay mapped from task
+    // to task (a fresh 3 MB batch per task cost ~10 % of the run in page
+    // faults and page clearing).
+    let mut batch = TASK_BATCH.with(|cell| cell.take());
+    batch.clear();
+    let mut points = tasks
+        .recycle
+        .try_recv()
+        .unwrap_or_else(|_| tasks.packer.slab(0));
+    let mut tally = TaskTally {
+        packets: own.len(),
+        points: 0,
+        counts: DecodeCounts::default(),
+        drops: [0; 4],
+        span: None,
+        bad: 0,
+        first_bad: None,
+        oldest_host_ns: origins.get(own.start).and_then(|o| o.host_time_ns),
+    };
+    for i in own {
+        let Some(origin) = origins.get(i) else {
+            break;
+        };
+        match tasks
+            .decoder
+            .decode_in_context(&views, i, origin.hour_base_s, &mut batch)
+        {
+            Ok(c) => tally.counts.merge(&c),
+            Err(e) => {
+                tally.bad += 1;
+                tally.first_bad.get_or_insert((
+                    origin.seq,
+                    (origin.record_index, origin.offset, e.to_string()),
+                ));
             }
-            out.points.clear();
-            out.span = time_span(&batch.time_s);
-            stage.process(&batch, packer, &mut out.points, &mut out.drops);
-            TASK_BATCH.with(|cell| cell.replace(batch));
-            out
-        })
-        .collect();
-    let mut slabs = Vec::with_capacity(results.len());
-    let mut points = 0u64;
-    for r in results {
-        points += r.points.len() as u64;
-        summary.counts.merge(&r.counts);
-        summary.bad_packets += r.bad;
-        for (total, d) in summary.stage_drops.iter_mut().zip(r.drops) {
-            *total += d;
         }
-        if summary.first_bad_packet.is_none() {
-            summary.first_bad_packet = r.first_bad;
-        }
-        if let Some((a, b)) = r.span {
-            let s = summary.time_span_s.get_or_insert((a, b));
-            s.0 = s.0.min(a);
-            s.1 = s.1.max(b);
-        }
-        slabs.push(r.points);
     }
-    sender
-        .send(slabs)
-        .map_err(|_| Error::NoData("the cloud writer stopped early".into()))?;
-    Ok(points)
+    points.clear();
+    tally.span = time_span(&batch.time_s);
+    stage.process(&batch, &tasks.packer, &mut points, &mut tally.drops);
+    tally.points = points.len() as u64;
+    TASK_BATCH.with(|cell| cell.replace(batch));
+    (points, tally)
 }
 
 std::thread_local! {
@@ -888,7 +1035,8 @@ mod tests {
 
     #[test]
     fn payloads_pushed_one_at_a_time_make_the_cloud_run_makes() {
-        // 3.5 chunks of packets, a corrupt one in the middle.
+        // 14 tasks of packets, a corrupt one in the middle.
+        const CHUNK: usize = 4 * TASK_PACKETS;
         let cal = vlp16::Calibration::builtin(Model::Vlp16);
         let rotor = Rotor {
             azimuth_at_zero_deg: 0.0,
@@ -900,7 +1048,7 @@ mod tests {
             ReturnMode::Dual,
             rotor,
             0.0,
-            CHUNK_PACKETS * 7 / 2,
+            CHUNK * 7 / 2,
             |f| {
                 [
                     Some(Echo {
@@ -934,7 +1082,7 @@ mod tests {
             InputOptions::default(),
             &decoder,
             PacketClock::Hour(0.0),
-            &SensorFrame,
+            SensorFrame,
             CloudOptions::default(),
             &whole,
             &|_| {},
@@ -959,11 +1107,19 @@ mod tests {
                 offset: 0,
             };
             if let Some(d) = pipeline.push(&payload).unwrap() {
-                assert_eq!(d.packets, CHUNK_PACKETS);
+                assert!(d.packets > 0 && d.packets % TASK_PACKETS == 0, "{d:?}");
                 decoded += d.packets;
             }
         }
-        assert_eq!(decoded, 3 * CHUNK_PACKETS);
+        // Whole tasks handed over while pushing (the last one waits for the
+        // context after it), all but the last TASKS_IN_FLIGHT written.
+        let context = DecoderConfig::default().azimuth_fit_packets / 2 + 1;
+        let handed_over = (packets.len() - 1 - context) / TASK_PACKETS;
+        assert!(decoded <= handed_over * TASK_PACKETS, "{decoded}");
+        assert!(
+            decoded >= (handed_over - TASKS_IN_FLIGHT) * TASK_PACKETS,
+            "{decoded}"
+        );
         let b = pipeline.finish(None).unwrap();
         assert_eq!(a.counts, b.counts);
         assert_eq!(a.cloud, b.cloud);
@@ -1003,7 +1159,7 @@ mod tests {
             InputOptions::default(),
             &Decoder::new(Model::Vlp16, DecoderConfig::default()),
             PacketClock::Hour(0.0),
-            &SensorFrame,
+            SensorFrame,
             CloudOptions::default(),
             &cut_run,
             &|_| {},
@@ -1067,5 +1223,305 @@ mod tests {
         assert_eq!(seen, expected);
         batch.clear();
         assert_eq!(batch.len(), 0);
+    }
+
+    /// A rotation of `n` single-return packets on a cylinder of 10 to 20 m.
+    fn rotation_packets(n: usize) -> Vec<[u8; DATA_PACKET_SIZE]> {
+        let cal = vlp16::Calibration::builtin(Model::Vlp16);
+        let rotor = Rotor {
+            azimuth_at_zero_deg: 0.0,
+            rpm: 600.0,
+        };
+        encode_rotation(
+            Model::Vlp16,
+            &cal,
+            ReturnMode::Strongest,
+            rotor,
+            0.0,
+            n,
+            |f| {
+                [
+                    Some(Echo {
+                        range_m: 10.0 + f.rotor_azimuth_deg / 36.0,
+                        reflectivity: 50,
+                    }),
+                    None,
+                ]
+            },
+        )
+    }
+
+    fn data_payload(bytes: &[u8], i: usize, host_time_ns: Option<i64>) -> VelodynePayload<'_> {
+        VelodynePayload {
+            kind: PayloadKind::Data,
+            bytes,
+            host_time_ns,
+            record_index: i as u64,
+            offset: 1206 * i as u64,
+        }
+    }
+
+    /// Pushes `packets` one by one into a pipeline writing `out`.
+    fn push_all<S: PointStage + 'static>(
+        packets: &[[u8; DATA_PACKET_SIZE]],
+        clock: PacketClock,
+        stage: S,
+        out: &Path,
+        host: impl Fn(usize) -> Option<i64>,
+    ) -> Result<PipelineSummary> {
+        let decoder = Decoder::new(Model::Vlp16, DecoderConfig::default());
+        let mut pipeline =
+            PacketPipeline::new(decoder, clock, stage, CloudOptions::default(), out)?;
+        for (i, p) in packets.iter().enumerate() {
+            if let Err(e) = pipeline.push(&data_payload(p, i, host(i))) {
+                return Err(pipeline.fail(e));
+            }
+        }
+        pipeline.finish(None)
+    }
+
+    #[test]
+    fn slabs_of_many_tasks_with_bad_packets_are_written_in_input_order() {
+        // 10.5 tasks; corrupt packets in five of them, of both kinds: a bad
+        // azimuth (found by the task decoding it) first, then a bad block
+        // flag (found when pushed, before that task ran).
+        let mut packets = rotation_packets(TASK_PACKETS * 21 / 2);
+        let bad_azimuth = [10usize, 700, 2300];
+        let bad_flag = [100usize, 1500];
+        for &i in &bad_azimuth {
+            packets[i][3 * 100 + 2..3 * 100 + 4].copy_from_slice(&40_000u16.to_le_bytes());
+        }
+        for &i in &bad_flag {
+            packets[i][5 * 100] = 0;
+        }
+        // The truth: every packet that parses decoded in one pass over them
+        // all, into one slab, written by the cloud writer directly.
+        let decoder = Decoder::new(Model::Vlp16, DecoderConfig::default());
+        let views: Vec<&DataPacket> = packets
+            .iter()
+            .filter_map(|p| DataPacket::from_bytes(p).ok())
+            .collect();
+        assert_eq!(views.len(), packets.len() - bad_flag.len());
+        let mut batch = PointBatch::default();
+        let mut counts = DecodeCounts::default();
+        let mut failed = 0;
+        for i in 0..views.len() {
+            match decoder.decode_in_context(&views, i, 0.0, &mut batch) {
+                Ok(c) => counts.merge(&c),
+                Err(_) => failed += 1,
+            }
+        }
+        assert_eq!(failed, bad_azimuth.len());
+        let packer = RecordPacker::new(&CloudOptions::default());
+        let mut slab = packer.slab(0);
+        SensorFrame.process(&batch, &packer, &mut slab, &mut [0; 4]);
+        let dir = std::env::temp_dir().join(format!("pipeline-order-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let truth = dir.join("truth.las");
+        let mut writer = CloudWriter::create(&truth, CloudOptions::default()).unwrap();
+        writer.write_packed(&slab).unwrap();
+        let truth_cloud = writer.finish().unwrap();
+        let truth_bytes = std::fs::read(&truth).unwrap();
+
+        let check = |s: &PipelineSummary, out: &Path| {
+            assert_eq!(s.counts, counts);
+            assert_eq!(s.bad_packets, 5);
+            let (record, offset, reason) = s.first_bad_packet.clone().unwrap();
+            assert_eq!((record, offset), (10, 1206 * 10), "{reason}");
+            assert!(reason.contains("zimuth"), "{reason}");
+            assert_eq!(s.time_span_s, time_span(&batch.time_s));
+            assert_eq!(s.cloud, truth_cloud);
+            assert!(std::fs::read(out).unwrap() == truth_bytes);
+        };
+        let pushed = dir.join("pushed.las");
+        let s = push_all(
+            &packets,
+            PacketClock::Hour(0.0),
+            SensorFrame,
+            &pushed,
+            |_| None,
+        )
+        .unwrap();
+        check(&s, &pushed);
+        // Fed from inside a one-thread pool: the feeding thread runs the
+        // tasks itself.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let inside = dir.join("inside.las");
+        let s = pool
+            .install(|| {
+                push_all(
+                    &packets,
+                    PacketClock::Hour(0.0),
+                    SensorFrame,
+                    &inside,
+                    |_| None,
+                )
+            })
+            .unwrap();
+        check(&s, &inside);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// [`SensorFrame`], plus a point far outside the cloud's range in every
+    /// batch after `after_s`.
+    struct FailingAfter {
+        after_s: f64,
+    }
+
+    impl PointStage for FailingAfter {
+        fn process(
+            &self,
+            batch: &PointBatch,
+            packer: &RecordPacker,
+            out: &mut PackedSlab,
+            drops: &mut StageDrops,
+        ) {
+            SensorFrame.process(batch, packer, out, drops);
+            if batch.time_s.first().is_some_and(|&t| t > self.after_s) {
+                let fields = BatchColumns::new(batch).fields(0, 0);
+                packer.push(out, [1e13, 0.0, 0.0], &fields, &vec![0; packer.extra_len()]);
+            }
+        }
+    }
+
+    /// [`SensorFrame`] until `after_s`, then a bug.
+    struct PanickingAfter {
+        after_s: f64,
+    }
+
+    impl PointStage for PanickingAfter {
+        fn process(
+            &self,
+            batch: &PointBatch,
+            packer: &RecordPacker,
+            out: &mut PackedSlab,
+            drops: &mut StageDrops,
+        ) {
+            assert!(
+                batch.time_s.first().is_none_or(|&t| t <= self.after_s),
+                "a stage's bug (expected by the test)"
+            );
+            SensorFrame.process(batch, packer, out, drops);
+        }
+    }
+
+    #[test]
+    fn a_run_failing_part_way_leaves_no_file() {
+        let packets = rotation_packets(TASK_PACKETS * 12);
+        let dir = std::env::temp_dir().join(format!("pipeline-fail-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("cloud.las");
+        // The writer refuses a slab half way (a point out of range) while
+        // later tasks are in flight.
+        let half_s = TASK_PACKETS as f64 * 6.0 * 1.327e-3;
+        let e = push_all(
+            &packets,
+            PacketClock::Hour(0.0),
+            FailingAfter { after_s: half_s },
+            &out,
+            |_| None,
+        )
+        .unwrap_err();
+        let Error::CoordinateOutOfRange { index, axis, .. } = e else {
+            panic!("{e}");
+        };
+        assert_eq!(axis, "x");
+        // Every point of the tasks before it was written first.
+        assert!(index > 6 * TASK_PACKETS as u64 * 300, "{index}");
+        assert!(!out.exists());
+        // The feeding side fails half way: a packet without its receive
+        // time in `receive` mode; the error names it.
+        let clock = PacketClock::Received {
+            leap_seconds: 18,
+            offset_s: 0.0,
+        };
+        let missing = TASK_PACKETS * 7 + 5;
+        let e = push_all(&packets, clock, SensorFrame, &out, |i| {
+            (i != missing).then_some(1_700_000_000_000_000_000 + i as i64 * 1_327_000)
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains(&format!("record {missing} ")), "{e}");
+        assert!(!out.exists());
+        // A task panics half way: the run reports it instead of aborting.
+        let e = push_all(
+            &packets,
+            PacketClock::Hour(0.0),
+            PanickingAfter { after_s: half_s },
+            &out,
+            |_| None,
+        )
+        .unwrap_err();
+        assert!(matches!(e, Error::Panicked { .. }), "{e}");
+        assert!(!out.exists());
+        assert_eq!(
+            std::fs::read_dir(&dir).unwrap().count(),
+            0,
+            "temporary files left"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// [`SensorFrame`] with `point_source_id` = the tag.
+    struct Tagged(u16);
+
+    impl PointStage for Tagged {
+        fn process(
+            &self,
+            batch: &PointBatch,
+            packer: &RecordPacker,
+            out: &mut PackedSlab,
+            _drops: &mut StageDrops,
+        ) {
+            let columns = BatchColumns::new(batch);
+            let mut filler = packer.filler::<{ FORMAT6_RECORD_LEN + 10 }>(out, columns.len());
+            for i in 0..columns.len() {
+                filler.push(columns.sensor_xyz(i), &columns.fields(i, self.0), |e| {
+                    columns.write_ring_azimuth_range(i, e)
+                });
+            }
+        }
+    }
+
+    #[test]
+    fn a_replaced_stage_applies_to_the_tasks_handed_over_after() {
+        let packets = rotation_packets(TASK_PACKETS * 6);
+        let context = DecoderConfig::default().azimuth_fit_packets / 2 + 1;
+        let dir = std::env::temp_dir().join(format!("pipeline-stage-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("tagged.las");
+        let decoder = Decoder::new(Model::Vlp16, DecoderConfig::default());
+        let mut pipeline = PacketPipeline::new(
+            decoder,
+            PacketClock::Hour(0.0),
+            Tagged(1),
+            CloudOptions::default(),
+            &out,
+        )
+        .unwrap();
+        // The third task is handed over with the packet after its context.
+        let before = 3 * TASK_PACKETS + context;
+        for (i, p) in packets.iter().enumerate() {
+            if i == before {
+                pipeline.replace_stage(Tagged(2));
+            }
+            pipeline.push(&data_payload(p, i, None)).unwrap();
+        }
+        let summary = pipeline.finish(None).unwrap();
+        // Every firing of these packets is a point (384 a packet).
+        assert_eq!(summary.cloud.points, packets.len() as u64 * 384);
+        let mut reader = las::Reader::from_path(&out).unwrap();
+        let tags: Vec<u16> = reader
+            .read_all()
+            .unwrap()
+            .points()
+            .map(|p| p.unwrap().point_source_id)
+            .collect();
+        let first = 3 * TASK_PACKETS * 384;
+        assert!(tags[..first].iter().all(|&t| t == 1));
+        assert!(tags[first..].iter().all(|&t| t == 2));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

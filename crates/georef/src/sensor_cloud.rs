@@ -128,7 +128,7 @@ pub fn decode_to_cloud(
         options.input,
         &decoder,
         pipeline::PacketClock::Hour(first_hour_s),
-        &SensorFrame,
+        SensorFrame,
         cloud_options,
         output,
         progress,
