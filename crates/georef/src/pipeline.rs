@@ -1016,13 +1016,26 @@ impl PointStage for SensorFrame {
         out: &mut PackedSlab,
         _drops: &mut StageDrops,
     ) {
-        let columns = BatchColumns::new(batch);
-        let mut filler = packer.filler::<{ FORMAT6_RECORD_LEN + 10 }>(out, columns.len());
-        for i in 0..columns.len() {
-            filler.push(columns.sensor_xyz(i), &columns.fields(i, 0), |e| {
-                columns.write_ring_azimuth_range(i, e)
-            });
-        }
+        pack_sensor_frame(batch, packer, out, 0);
+    }
+}
+
+/// Packs every point of `batch` in the LiDAR frame into `out`, with
+/// `point_source_id`, extra bytes ring, azimuth and range.
+fn pack_sensor_frame(
+    batch: &PointBatch,
+    packer: &RecordPacker,
+    out: &mut PackedSlab,
+    point_source_id: u16,
+) {
+    let columns = BatchColumns::new(batch);
+    let mut filler = packer.filler::<{ FORMAT6_RECORD_LEN + 10 }>(out, columns.len());
+    for i in 0..columns.len() {
+        filler.push(
+            columns.sensor_xyz(i),
+            &columns.fields(i, point_source_id),
+            |e| columns.write_ring_azimuth_range(i, e),
+        );
     }
 }
 
@@ -1475,13 +1488,7 @@ mod tests {
             out: &mut PackedSlab,
             _drops: &mut StageDrops,
         ) {
-            let columns = BatchColumns::new(batch);
-            let mut filler = packer.filler::<{ FORMAT6_RECORD_LEN + 10 }>(out, columns.len());
-            for i in 0..columns.len() {
-                filler.push(columns.sensor_xyz(i), &columns.fields(i, self.0), |e| {
-                    columns.write_ring_azimuth_range(i, e)
-                });
-            }
+            pack_sensor_frame(batch, packer, out, self.0);
         }
     }
 
