@@ -18,7 +18,7 @@ use georef::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
 use rayon::prelude::*;
 use vlp16::{DataPacket, Decoder, DecoderConfig, Model, PointBatch};
 
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data/velodyne/");
+const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/fixtures/velodyne/");
 
 /// The data payloads of a capture, in stream order.
 fn payloads(file: &str) -> Vec<Vec<u8>> {

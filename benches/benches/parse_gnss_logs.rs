@@ -1,19 +1,19 @@
-//! Throughput of NovAtel and NMEA framing + decoding on the shared real logs
+//! Throughput of NovAtel and NMEA framing + decoding on the real logs of tests/fixtures
 //! (bytes/s and messages/s).
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use std::hint::black_box;
 
 const NOVATEL: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../shared/data/sensors/novatel_bestpos_bestvel_psrdop2.bin"
+    "/../tests/fixtures/sensors/novatel_bestpos_bestvel_psrdop2.bin"
 );
 const NMEA: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../shared/data/sensors/nmea_gga_rmc_gsv.log"
+    "/../tests/fixtures/sensors/nmea_gga_rmc_gsv.log"
 );
 
 fn novatel(c: &mut Criterion) {
-    let bytes = std::fs::read(NOVATEL).expect("shared NovAtel log");
+    let bytes = std::fs::read(NOVATEL).expect("fixture NovAtel log");
     let frames = sensors::novatel::Framer::new(&bytes).count() as u64;
     let mut g = c.benchmark_group("novatel");
     g.throughput(Throughput::Bytes(bytes.len() as u64));
@@ -34,7 +34,7 @@ fn decode_novatel(bytes: &[u8]) -> usize {
 }
 
 fn nmea(c: &mut Criterion) {
-    let bytes = std::fs::read(NMEA).expect("shared NMEA log");
+    let bytes = std::fs::read(NMEA).expect("fixture NMEA log");
     let frames = sensors::nmea::Framer::new(&bytes).count() as u64;
     let mut g = c.benchmark_group("nmea");
     g.throughput(Throughput::Bytes(bytes.len() as u64));

@@ -9,15 +9,15 @@ use sensors::sbp::{SbpFramer, SbpNavMessage, SbpRecords};
 
 const MIP_LOG: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../shared/data/sensors/mip_modern_device.bin"
+    "/../tests/fixtures/sensors/mip_modern_device.bin"
 );
 const SBP_LOG: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../shared/data/sensors/sbp_piksi_multi_1.1.26.sbp"
+    "/../tests/fixtures/sensors/sbp_piksi_multi_1.1.26.sbp"
 );
 
 fn mip(c: &mut Criterion) {
-    let data = std::fs::read(MIP_LOG).expect("shared MIP log");
+    let data = std::fs::read(MIP_LOG).expect("fixture MIP log");
     let packets = MipFramer::new(&data).count() as u64;
     let mut g = c.benchmark_group("mip");
     g.throughput(Throughput::Bytes(data.len() as u64));
@@ -49,7 +49,7 @@ fn mip(c: &mut Criterion) {
 }
 
 fn sbp(c: &mut Criterion) {
-    let data = std::fs::read(SBP_LOG).expect("shared SBP log");
+    let data = std::fs::read(SBP_LOG).expect("fixture SBP log");
     let frames = SbpFramer::new(&data).count() as u64;
     let decode = |data: &[u8]| {
         let mut records = SbpRecords::new();

@@ -8,7 +8,7 @@ use sensors::pcap::{Capture, PortFilter};
 
 const CAPTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../shared/data/velodyne/vlp16_dual.pcap"
+    "/../tests/fixtures/velodyne/vlp16_dual.pcap"
 );
 
 /// Sum of payload lengths of the datagrams to port 2368 (so nothing is optimised away).

@@ -1,6 +1,6 @@
 //! `lidar-georef decode` on real and shipped captures.
 
-use crate::support::{fixture, json_stdout, read_cloud, run, shared, temp_dir};
+use crate::support::{fixture, json_stdout, read_cloud, run, temp_dir};
 
 fn decode_json(
     input: &std::path::Path,
@@ -28,7 +28,7 @@ fn pcap_pcapng_and_vlan_copies_give_the_same_points() {
         "vlp16_strongest_vlan100.pcap",
     ] {
         let out = dir.path().join(format!("{name}.las"));
-        let summary = decode_json(&shared(&format!("velodyne/{name}")), &out, &[]);
+        let summary = decode_json(&fixture(&format!("velodyne/{name}")), &out, &[]);
         assert_eq!(summary["packets"], 84, "{name}");
         clouds.push(read_cloud(&out).1);
     }
@@ -48,7 +48,7 @@ fn pcap_pcapng_and_vlan_copies_give_the_same_points() {
 fn every_return_is_a_point_or_a_counted_drop() {
     let dir = temp_dir();
     let out = dir.path().join("dual.las");
-    let s = decode_json(&shared("velodyne/vlp16_dual.pcap"), &out, &[]);
+    let s = decode_json(&fixture("velodyne/vlp16_dual.pcap"), &out, &[]);
     // 603 packets × 12 blocks × 32 records.
     let records = 603u64 * 12 * 32;
     let points = s["points_out"].as_u64().unwrap();
@@ -71,7 +71,7 @@ fn every_return_is_a_point_or_a_counted_drop() {
 fn early_vlp16_firmware_is_decoded_as_vlp16_with_a_warning() {
     let dir = temp_dir();
     let out = dir.path().join("oldfw.las");
-    let input = shared("velodyne/vlp16_oldfw_1200rpm.pcap");
+    let input = fixture("velodyne/vlp16_oldfw_1200rpm.pcap");
     let plain = run(&[
         "decode",
         input.to_str().unwrap(),
@@ -103,7 +103,7 @@ fn early_vlp16_firmware_is_decoded_as_vlp16_with_a_warning() {
 fn gprmc_gives_absolute_gps_time() {
     let dir = temp_dir();
     let out = dir.path().join("hdl.las");
-    let s = decode_json(&shared("velodyne/hdl32e_gprmc.pcap"), &out, &[]);
+    let s = decode_json(&fixture("velodyne/hdl32e_gprmc.pcap"), &out, &[]);
     assert_eq!(s["model"], "HDL-32E");
     assert_eq!(s["time"]["kind"], "gps");
     // $GPRMC,220243,...,111212: 2012-12-11 22:00 UTC; 16 leap seconds then.
@@ -255,8 +255,8 @@ fn shipped_room_points_lie_on_the_room_to_the_format_quantisation() {
 fn ros2_bag_gives_the_same_points_as_the_pcap() {
     let dir = temp_dir();
     let (a, b) = (dir.path().join("pcap.las"), dir.path().join("bag.las"));
-    let sa = decode_json(&shared("velodyne/vlp16_dual.pcap"), &a, &[]);
-    let sb = decode_json(&shared("velodyne/vlp16_dual_ros2.mcap"), &b, &[]);
+    let sa = decode_json(&fixture("velodyne/vlp16_dual.pcap"), &a, &[]);
+    let sb = decode_json(&fixture("velodyne/vlp16_dual_ros2.mcap"), &b, &[]);
     assert_eq!(sb["container"], "mcap");
     assert_eq!(sa["points_out"], sb["points_out"]);
     let (ca, cb) = (read_cloud(&a).1, read_cloud(&b).1);

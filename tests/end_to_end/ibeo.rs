@@ -1,4 +1,4 @@
-//! Ibeo LUX inputs through `decode` and `info`: the shared LD-MRS scan
+//! Ibeo LUX inputs through `decode` and `info`: the real LD-MRS scan
 //! (.idc), its bad-size form, and LUX streams made by our encoders inside a
 //! pcap (TCP port 12002, with a retransmission, a reordering and a gap) and
 //! an MCAP session (`/lidar/ibeo`).
@@ -16,7 +16,7 @@ use sensors::pcap::{
     LinkType, PcapWriter, TcpHeader, TimestampResolution, encode_tcp_ipv4_ethernet, tcp_flags,
 };
 
-use crate::support::{json_stdout, read_cloud, run, shared, temp_dir};
+use crate::support::{fixture, json_stdout, read_cloud, run, temp_dir};
 
 const IDC: &str = "ibeo/ldmrs_scan_2202_139pts.idc";
 
@@ -24,7 +24,7 @@ const IDC: &str = "ibeo/ldmrs_scan_2202_139pts.idc";
 fn idc_scan_decodes_to_139_points_with_flags_and_extra_bytes() {
     let dir = temp_dir();
     let out = dir.path().join("lux.las");
-    let input = shared(IDC);
+    let input = fixture(IDC);
     let s = json_stdout(&run(&[
         "decode",
         input.to_str().unwrap(),
@@ -67,7 +67,7 @@ fn idc_scan_decodes_to_139_points_with_flags_and_extra_bytes() {
 fn bad_size_message_is_a_clear_error_and_leaves_no_file() {
     let dir = temp_dir();
     let out = dir.path().join("bad.las");
-    let input = shared("ibeo/ldmrs_scan_2202_bad_size.msg");
+    let input = fixture("ibeo/ldmrs_scan_2202_bad_size.msg");
     let r = run(&[
         "decode",
         input.to_str().unwrap(),
@@ -85,7 +85,7 @@ fn bad_size_message_is_a_clear_error_and_leaves_no_file() {
 
 #[test]
 fn info_describes_the_idc_scan() {
-    let input = shared(IDC);
+    let input = fixture(IDC);
     let r = json_stdout(&run(&["info", input.to_str().unwrap(), "--json"]));
     assert_eq!(r["kind"], "ibeo-lux");
     assert_eq!(r["scans"], 1);

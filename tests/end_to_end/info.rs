@@ -5,15 +5,15 @@ use std::collections::BTreeMap;
 
 use serde_json::Value;
 
-use crate::support::{json_stdout, run, shared, temp_dir};
+use crate::support::{fixture, json_stdout, run, temp_dir};
 
 fn info_json(relative: &str) -> Value {
-    let path = shared(relative);
+    let path = fixture(relative);
     json_stdout(&run(&["info", "--json", path.to_str().unwrap()]))
 }
 
 fn read(relative: &str) -> Vec<u8> {
-    let path = shared(relative);
+    let path = fixture(relative);
     std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
@@ -261,7 +261,7 @@ fn sbet_times_are_seconds_of_the_week() {
             .unwrap()
             .contains("seconds of the week")
     );
-    let path = shared("sensors/sbet_2_points.sbet");
+    let path = fixture("sensors/sbet_2_points.sbet");
     let out = run(&["info", path.to_str().unwrap()]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
@@ -270,7 +270,7 @@ fn sbet_times_are_seconds_of_the_week() {
 
 #[test]
 fn human_text_shows_counts_and_fix_quality() {
-    let path = shared("sensors/sbp_rtk_float.sbp");
+    let path = fixture("sensors/sbp_rtk_float.sbp");
     let out = run(&["info", path.to_str().unwrap()]);
     assert!(out.status.success());
     let text = String::from_utf8_lossy(&out.stdout);
@@ -330,9 +330,9 @@ fn mcap_session_topics() {
 #[test]
 fn several_inputs_give_an_array_in_order() {
     let files = [
-        shared("sensors/nmea_gga_rmc_gsv.log"),
-        shared("velodyne/vlp16_strongest.pcap"),
-        shared("sensors/sbet_2_points.sbet"),
+        fixture("sensors/nmea_gga_rmc_gsv.log"),
+        fixture("velodyne/vlp16_strongest.pcap"),
+        fixture("sensors/sbet_2_points.sbet"),
     ];
     let args: Vec<&str> = ["info", "--json"]
         .into_iter()
@@ -377,7 +377,7 @@ fn unrecognised_and_empty_files_fail_naming_the_file() {
     assert!(err.contains("empty.log") && err.contains("empty"), "{err}");
 
     // With a good input beside it, the good one is still reported.
-    let good = shared("sensors/sbet_2_points.sbet");
+    let good = fixture("sensors/sbet_2_points.sbet");
     let out = run(&[
         "info",
         "--json",

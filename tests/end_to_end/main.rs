@@ -1,6 +1,7 @@
 //! End-to-end tests of the lidar-georef binary: one test binary, one module
-//! per area. Shared captures are read from ../shared/data beside the
-//! checkout; files in tests/fixtures are made by the project itself.
+//! per area. Every file they read is in tests/fixtures: real captures and
+//! logs (their sources and licences in tests/fixtures/PROVENANCE.md) and
+//! files the project made itself.
 
 mod accuracy;
 mod calibrate;

@@ -16,7 +16,7 @@ use vlp16::{Calibration, DataPacket, Decoder, DecoderConfig, Model, PointBatch, 
 
 const DATA: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../shared/data/velodyne/"
+    "/../../tests/fixtures/velodyne/"
 );
 const SCRIPTS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/python/");
 

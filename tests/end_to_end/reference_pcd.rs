@@ -17,11 +17,11 @@ use vlp16::{Calibration, DataPacket, Decoder, DecoderConfig, Model, PointBatch};
 
 const CAPTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../shared/data/velodyne/vlp16_dual.pcap"
+    "/../../tests/fixtures/velodyne/vlp16_dual.pcap"
 );
 const REFERENCE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../shared/data/velodyne/vlp16_dual.reference.pcd"
+    "/../../tests/fixtures/velodyne/vlp16_dual.reference.pcd"
 );
 /// The reference is the capture's 4th scan: these sensor times (s past the
 /// hour) bracket it in our decoding.

@@ -13,14 +13,8 @@ pub fn run(args: &[&str]) -> Output {
     binary().args(args).output().expect("the binary runs")
 }
 
-/// A file of the shared data set (../shared/data beside the checkout).
-pub fn shared(relative: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(relative)
-}
-
-/// A file the project ships in tests/fixtures.
+/// A file the project ships in tests/fixtures (real captures and logs with
+/// their provenance in tests/fixtures/PROVENANCE.md, and files it made).
 pub fn fixture(relative: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../tests/fixtures")

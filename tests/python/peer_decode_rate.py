@@ -1,4 +1,4 @@
-"""Decode-only rate of velodyne_decoder 3.1 on the shared captures, for the
+"""Decode-only rate of velodyne_decoder 3.1 on the real captures of tests/fixtures, for the
 side-by-side comparison with `cargo bench --bench decode_vlp16`.
 
 usage: peer_decode_rate.py   (run with the Python of tests/python/requirements.txt)
@@ -12,7 +12,7 @@ import time
 
 import velodyne_decoder as vd
 
-DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "..", "shared", "data", "velodyne")
+DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "fixtures", "velodyne")
 
 
 def main():

@@ -131,7 +131,7 @@ pub struct IbeoConvertSummary {
 /// use georef::ibeo_convert::ibeo_clock;
 /// use georef::ibeo_input::{IbeoContainer, IbeoInputOptions};
 /// let idc = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"),
-///     "/../../../shared/data/ibeo/ldmrs_scan_2202_139pts.idc")).unwrap();
+///     "/../../tests/fixtures/ibeo/ldmrs_scan_2202_139pts.idc")).unwrap();
 /// // An .idc file carries no host receive times: nothing to synchronise to.
 /// let err = ibeo_clock(&idc, IbeoContainer::Idc, IbeoInputOptions::default(),
 ///     georef::clock_sync::SyncConfig::default()).unwrap_err();

@@ -13,40 +13,17 @@ use sensors::records::FixQuality;
 
 const EXAMPLES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples");
 
-/// The DESIGN §5 listing, verbatim.
-const DESIGN_RIG: &str = r#"[lidar]
-model = "VLP-16"              # VLP-16, Puck-LITE, Puck-Hi-Res, HDL-32E, VLP-32C; "auto" reads the factory byte
-# calibration = "vlp16.yaml"  # optional: ROS YAML or Velodyne db.xml
-mount_rpy_deg = [0.0, 0.0, 0.0]
-lever_arm_m   = [0.0, 0.0, 0.0]   # LiDAR optical centre in the vehicle frame
-min_range_m = 0.5
-max_range_m = 130.0
+/// The design document, whose §5 listing every rig test below starts from.
+const DESIGN: &str = include_str!("../../../docs/DESIGN.md");
 
-[imu]
-format = "mip"                # mip, csv, sbet, ros2
-mount_rpy_deg = [0.0, 0.0, 0.0]   # IMU frame (as FLU) to vehicle frame
-heading_offset_deg = 0.0      # added to the IMU's reported heading (degrees, clockwise from north); `calibrate heading` estimates it
-
-[gnss]
-format = "sbp"                # sbp, novatel, nmea, sbet, csv, ros2
-position = "baseline"         # "baseline" (NED from a base) or "llh" (absolute)
-base_llh = [50.0755, 14.4378, 250.0]   # degrees, degrees, ellipsoidal metres; for "baseline"
-antenna_lever_arm_m = [0.0, 0.0, 0.0]  # antenna phase centre in the vehicle frame
-require_fix = "rtk-fixed"     # rtk-fixed, rtk-float, dgnss, any
-
-[time]
-lidar = "gps"                 # "gps": packet µs-past-hour are UTC synced by PPS; "host": sync to host receive times
-imu = "gps"                   # "gps": use the device's GPS timestamps; "host"
-gnss = "gps"
-leap_seconds = 18
-lidar_offset_s = 0.0          # extra fixed offsets, added after sync
-imu_offset_s = 0.0
-max_gap_s = 0.1               # no pose across a gap in the trajectory longer than this
-
-[output]
-crs = "enu"                   # enu, utm, ecef
-origin_llh = [50.0755, 14.4378, 250.0]   # for enu; default: base_llh
-"#;
+/// The rig listing of DESIGN §5 (docs/DESIGN.md), verbatim: the first TOML
+/// block after the section's heading, so the document cannot drift from
+/// what the parser accepts.
+fn design_rig() -> &'static str {
+    let section = &DESIGN[DESIGN.find("## 5. The rig file").expect("DESIGN §5")..];
+    let block = &section[section.find("```toml\n").expect("a TOML block in §5") + 8..];
+    &block[..block.find("\n```").expect("the block's end") + 1]
+}
 
 fn rig_error(text: &str) -> (usize, usize, Option<String>, String, String) {
     match Rig::from_toml_str(text, "rig.toml") {
@@ -71,7 +48,7 @@ fn rig_error(text: &str) -> (usize, usize, Option<String>, String, String) {
 
 #[test]
 fn design_listing_parses_with_every_value() {
-    let rig = Rig::from_toml_str(DESIGN_RIG, "design.toml").unwrap();
+    let rig = Rig::from_toml_str(design_rig(), "design.toml").unwrap();
     assert_eq!(rig.lidar.model, LidarModel::Vlp16);
     assert_eq!(rig.lidar.calibration, None);
     assert_eq!((rig.lidar.min_range_m, rig.lidar.max_range_m), (0.5, 130.0));
@@ -271,7 +248,7 @@ fn validation_errors_point_at_the_key() {
 
 #[test]
 fn toml_round_trip_is_lossless() {
-    let mut rig = Rig::from_toml_str(DESIGN_RIG, "design.toml").unwrap();
+    let mut rig = Rig::from_toml_str(design_rig(), "design.toml").unwrap();
     rig.lidar.calibration = Some(PathBuf::from("cal/vlp16.yaml"));
     rig.lidar.mount_rpy_deg = [0.1, -2.5, 179.999_999_999];
     rig.lidar.lever_arm_m = [0.123_456_789_012, -0.2, 1.1];

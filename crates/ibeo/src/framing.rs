@@ -186,7 +186,7 @@ impl Scanner {
 ///
 /// ```
 /// let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"),
-///     "/../../../shared/data/ibeo/ldmrs_scan_2202_139pts.idc")).unwrap();
+///     "/../../tests/fixtures/ibeo/ldmrs_scan_2202_139pts.idc")).unwrap();
 /// let mut noisy = vec![0x55; 7];
 /// noisy.extend_from_slice(&bytes);
 /// let mut reader = ibeo::MessageReader::new(&noisy);
@@ -258,7 +258,7 @@ impl<'a> Iterator for MessageReader<'a> {
 ///
 /// ```
 /// let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"),
-///     "/../../../shared/data/ibeo/ldmrs_scan_2202_139pts.idc")).unwrap();
+///     "/../../tests/fixtures/ibeo/ldmrs_scan_2202_139pts.idc")).unwrap();
 /// let mut framer = ibeo::StreamFramer::new();
 /// let mut scans = 0;
 /// for chunk in bytes.chunks(100) {

@@ -11,7 +11,7 @@
 //! use ibeo::{MessageReader, PointConfig, LuxPointBatch, scan_points};
 //!
 //! let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"),
-//!     "/../../../shared/data/ibeo/ldmrs_scan_2202_139pts.idc")).unwrap();
+//!     "/../../tests/fixtures/ibeo/ldmrs_scan_2202_139pts.idc")).unwrap();
 //! let mut batch = LuxPointBatch::default();
 //! for msg in MessageReader::new(&bytes) {
 //!     if let Ok(scan) = msg.scan() {

@@ -60,7 +60,7 @@ impl<'a> Message<'a> {
     ///
     /// ```
     /// let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"),
-    ///     "/../../../shared/data/ibeo/ldmrs_scan_2202_139pts.idc")).unwrap();
+    ///     "/../../tests/fixtures/ibeo/ldmrs_scan_2202_139pts.idc")).unwrap();
     /// let msg = ibeo::Message::parse(&bytes, 0).unwrap();
     /// assert_eq!(msg.data_type(), ibeo::data_type::SCAN);
     /// assert_eq!(msg.scan().unwrap().scan_number(), 936);

@@ -176,7 +176,7 @@ fn angle_fraction(start: i16, end: i16, a: i16) -> f64 {
 ///
 /// ```
 /// let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"),
-///     "/../../../shared/data/ibeo/ldmrs_scan_2202_139pts.idc")).unwrap();
+///     "/../../tests/fixtures/ibeo/ldmrs_scan_2202_139pts.idc")).unwrap();
 /// let scan = ibeo::Message::parse(&bytes, 0).unwrap().scan().unwrap();
 /// let mut batch = ibeo::LuxPointBatch::default();
 /// let counts = ibeo::scan_points(&scan, &ibeo::PointConfig::default(), &mut batch);

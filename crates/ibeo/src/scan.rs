@@ -242,7 +242,7 @@ impl<'a> Scan<'a> {
     ///
     /// ```
     /// let cut = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"),
-    ///     "/../../../shared/data/ibeo/ldmrs_scan_2202_payload_cut139.bin")).unwrap();
+    ///     "/../../tests/fixtures/ibeo/ldmrs_scan_2202_payload_cut139.bin")).unwrap();
     /// let err = ibeo::Scan::parse(&cut, 0).unwrap_err();
     /// assert!(err.to_string().contains("740 points need 7444"));
     /// ```

@@ -34,7 +34,7 @@
 //! ```
 //! use sensors::novatel::{Framer, decode, Log};
 //! let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"),
-//!     "/../../../shared/data/sensors/novatel_bestpos_bestvel_psrdop2.bin")).unwrap();
+//!     "/../../tests/fixtures/sensors/novatel_bestpos_bestvel_psrdop2.bin")).unwrap();
 //! let mut framer = Framer::new(&bytes);
 //! let mut fixes = 0;
 //! for msg in framer.by_ref() {

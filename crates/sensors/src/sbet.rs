@@ -31,7 +31,7 @@
 //! ```
 //! use sensors::sbet::{SbetView, SbetRecord};
 //! let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"),
-//!     "/../../../shared/data/sensors/sbet_2_points.sbet")).unwrap();
+//!     "/../../tests/fixtures/sensors/sbet_2_points.sbet")).unwrap();
 //! let view = SbetView::new(&bytes);
 //! assert_eq!(view.len(), 2);
 //! let r: SbetRecord = view.get(0).unwrap();

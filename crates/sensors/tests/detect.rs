@@ -1,5 +1,5 @@
-//! Content-based format detection: every shared capture and log is
-//! recognised as what PROVENANCE.md says it is, encoder-made streams of every
+//! Content-based format detection: every real capture and log of
+//! tests/fixtures is recognised as what its PROVENANCE.md says it is, encoder-made streams of every
 //! format are recognised, and random bytes, empty input and foreign files are
 //! not.
 
@@ -11,9 +11,9 @@ use sensors::pcap::{ByteOrder, LinkType, PcapWriter, PcapngWriter, TimestampReso
 use sensors::sbet::{self, SbetRecord};
 use sensors::{FixQuality, csv, sbp};
 
-macro_rules! shared {
+macro_rules! fixture {
     ($path:literal) => {
-        concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/", $path)
+        concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/", $path)
     };
 }
 
@@ -34,8 +34,8 @@ fn random_bytes(seed: u64, len: usize) -> Vec<u8> {
         .collect()
 }
 
-/// Every file of the shared data folders and what PROVENANCE.md says it is.
-const SHARED: [(&str, Option<Format>); 20] = [
+/// Every file of the real-data fixture folders and what PROVENANCE.md says it is.
+const REAL: [(&str, Option<Format>); 38] = [
     ("sensors/mip_modern_device.bin", Some(Format::Mip)),
     ("sensors/sbp_short.sbp", Some(Format::Sbp)),
     ("sensors/sbp_sbas_filter.sbp", Some(Format::Sbp)),
@@ -61,13 +61,40 @@ const SHARED: [(&str, Option<Format>); 20] = [
     ("ibeo/synthetic_scan_2202_4pts.bin", Some(Format::IbeoIdc)),
     // A bare 0x2202 payload without the Ibeo header: nothing to recognise.
     ("ibeo/ldmrs_scan_2202_payload_cut139.bin", None),
+    ("ouster/OS-0-128-U1_v2.3.0_1024x10.pcap", Some(Format::Pcap)),
+    // Its sensor metadata (JSON), not a stream.
+    ("ouster/OS-0-128-U1_v2.3.0_1024x10.json", None),
+    ("ouster/OS-0-32-U1_v2.2.0_1024x10.pcap", Some(Format::Pcap)),
+    // Its sensor metadata (JSON), not a stream.
+    ("ouster/OS-0-32-U1_v2.2.0_1024x10.json", None),
+    ("ouster/OS-1-128_767798045_1024x10_20230712_120049.pcap", Some(Format::Pcap)),
+    // Its sensor metadata (JSON), not a stream.
+    ("ouster/OS-1-128_767798045_1024x10_20230712_120049.json", None),
+    ("ouster/OS-1-32-G_v2.1.1_1024x10.pcap", Some(Format::Pcap)),
+    // Its sensor metadata (JSON), not a stream.
+    ("ouster/OS-1-32-G_v2.1.1_1024x10.json", None),
+    ("ouster/OS-2-32-U0_v2.0.0_1024x10.pcap", Some(Format::Pcap)),
+    // Its sensor metadata (JSON), not a stream.
+    ("ouster/OS-2-32-U0_v2.0.0_1024x10.json", None),
+    ("ouster/crc_test.pcap", Some(Format::Pcap)),
+    // Its sensor metadata (JSON), not a stream.
+    ("ouster/crc_test.json", None),
+    ("ouster/shot_limiting_test.pcap", Some(Format::Pcap)),
+    // Its sensor metadata (JSON), not a stream.
+    ("ouster/shot_limiting_test.json", None),
+    ("ouster/windowed_frame1.pcap", Some(Format::Pcap)),
+    // Its sensor metadata (JSON), not a stream.
+    ("ouster/windowed_frame1.json", None),
+    ("ouster/imu_zm_no_lidar.pcap", Some(Format::Pcap)),
+    // Its sensor metadata (JSON), not a stream.
+    ("ouster/imu_zm_no_lidar.json", None),
 ];
 
 #[test]
-fn every_shared_file_is_what_provenance_says() {
-    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/");
+fn every_real_fixture_is_what_provenance_says() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/");
     let mut listed: Vec<String> = Vec::new();
-    for sub in ["sensors", "velodyne", "ibeo"] {
+    for sub in ["sensors", "velodyne", "ibeo", "ouster"] {
         for entry in std::fs::read_dir(format!("{dir}{sub}")).unwrap() {
             listed.push(format!(
                 "{sub}/{}",
@@ -76,10 +103,10 @@ fn every_shared_file_is_what_provenance_says() {
         }
     }
     listed.sort();
-    let mut known: Vec<String> = SHARED.iter().map(|(p, _)| (*p).to_owned()).collect();
+    let mut known: Vec<String> = REAL.iter().map(|(p, _)| (*p).to_owned()).collect();
     known.sort();
-    assert_eq!(listed, known, "a shared file is not covered by this test");
-    for (path, expected) in SHARED {
+    assert_eq!(listed, known, "a real fixture is not covered by this test");
+    for (path, expected) in REAL {
         let bytes = read(&format!("{dir}{path}"));
         let d = detect_with_evidence(&bytes);
         assert_eq!(d.format, expected, "{path}: {d}");
@@ -89,10 +116,10 @@ fn every_shared_file_is_what_provenance_says() {
 #[test]
 fn device_logs_win_by_a_wide_margin() {
     // The right framer covers nearly every byte; the others almost none.
-    for (path, format) in &SHARED[..7] {
+    for (path, format) in &REAL[..7] {
         let bytes = read(&format!(
             "{}{path}",
-            concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/")
+            concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/")
         ));
         let d = detect_with_evidence(&bytes);
         assert_eq!(d.probed_bytes, bytes.len().min(PROBE_BYTES) as u64);
@@ -109,7 +136,7 @@ fn device_logs_win_by_a_wide_margin() {
 #[test]
 fn mip_evidence_matches_an_independent_count_of_the_probe() {
     // Independent scan: sync bytes, length, Fletcher-16 over sync..payload.
-    let bytes = read(shared!("sensors/mip_modern_device.bin"));
+    let bytes = read(fixture!("sensors/mip_modern_device.bin"));
     let head = &bytes[..PROBE_BYTES];
     let (mut i, mut frames, mut covered) = (0, 0u64, 0u64);
     while i + 4 <= head.len() {
@@ -139,11 +166,11 @@ fn mip_evidence_matches_an_independent_count_of_the_probe() {
 
 #[test]
 fn logs_behind_a_garbage_prefix_are_recognised() {
-    for (path, format) in &SHARED[..7] {
+    for (path, format) in &REAL[..7] {
         let mut bytes = random_bytes(7, 3000);
         bytes.extend(read(&format!(
             "{}{path}",
-            concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/")
+            concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/")
         )));
         assert_eq!(detect(&bytes), *format, "{path}");
     }
@@ -151,7 +178,7 @@ fn logs_behind_a_garbage_prefix_are_recognised() {
 
 #[test]
 fn a_cut_log_is_still_recognised() {
-    let bytes = read(shared!("sensors/sbp_piksi_multi_1.1.26.sbp"));
+    let bytes = read(fixture!("sensors/sbp_piksi_multi_1.1.26.sbp"));
     for cut in [1000, 12_345, 70_001] {
         assert_eq!(detect(&bytes[..cut]), Some(Format::Sbp), "cut at {cut}");
     }

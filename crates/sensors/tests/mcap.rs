@@ -10,7 +10,7 @@ use sensors::mcap::{
 };
 use sensors::ros2::{Ros2Time, VelodyneScan};
 
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/velodyne");
+const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/velodyne");
 
 fn read(name: &str) -> Vec<u8> {
     std::fs::read(format!("{DATA}/{name}")).unwrap_or_else(|e| panic!("{name}: {e}"))

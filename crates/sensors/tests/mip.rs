@@ -11,11 +11,11 @@ use sensors::{FixPosition, FixQuality, TimeBase};
 
 const MODERN: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../shared/data/sensors/mip_modern_device.bin"
+    "/../../tests/fixtures/sensors/mip_modern_device.bin"
 );
 
 fn modern() -> Vec<u8> {
-    std::fs::read(MODERN).expect("shared MIP log")
+    std::fs::read(MODERN).expect("fixture MIP log")
 }
 
 /// Independent dumb scanner: at every byte, test sync + Fletcher-16; jump over valid packets.

@@ -6,11 +6,11 @@ use sensors::{FixPosition, FixQuality};
 
 const LOG: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../shared/data/sensors/nmea_gga_rmc_gsv.log"
+    "/../../tests/fixtures/sensors/nmea_gga_rmc_gsv.log"
 );
 
 fn read_log() -> Vec<u8> {
-    std::fs::read(LOG).expect("shared NMEA log")
+    std::fs::read(LOG).expect("fixture NMEA log")
 }
 
 /// Independent scan: line by line, a sentence is `$…*hh` whose XOR matches.

@@ -10,11 +10,11 @@ use sensors::novatel::{
 
 const LOG: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../shared/data/sensors/novatel_bestpos_bestvel_psrdop2.bin"
+    "/../../tests/fixtures/sensors/novatel_bestpos_bestvel_psrdop2.bin"
 );
 
 fn read_log() -> Vec<u8> {
-    std::fs::read(LOG).expect("shared NovAtel log")
+    std::fs::read(LOG).expect("fixture NovAtel log")
 }
 
 /// An independent byte-wise scan: every offset with `AA 44 12` whose CRC over

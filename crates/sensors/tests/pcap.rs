@@ -1,5 +1,5 @@
 //! pcap/pcapng capture layer against real captures (counts from
-//! shared/data/PROVENANCE.md), against pcap-parser as an independent
+//! tests/fixtures/PROVENANCE.md), against pcap-parser as an independent
 //! container parser, and against synthetic captures made with the writers.
 
 use std::borrow::Cow;
@@ -16,7 +16,7 @@ macro_rules! velodyne {
     ($name:literal) => {
         concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../../shared/data/velodyne/",
+            "/../../tests/fixtures/velodyne/",
             $name
         )
     };

@@ -9,11 +9,11 @@ use sensors::sbet::{self, RECORD_LEN, SbetRecord, SbetView};
 
 const FILE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../../shared/data/sensors/sbet_2_points.sbet"
+    "/../../tests/fixtures/sensors/sbet_2_points.sbet"
 );
 
 fn read() -> Vec<u8> {
-    std::fs::read(FILE).expect("shared SBET")
+    std::fs::read(FILE).expect("fixture SBET")
 }
 
 /// PDAL test/unit/io/SbetReaderTest.cpp, testReadAsRadians: the 17 values of

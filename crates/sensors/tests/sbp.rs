@@ -10,14 +10,14 @@ macro_rules! log_path {
     ($name:literal) => {
         concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../../shared/data/sensors/",
+            "/../../tests/fixtures/sensors/",
             $name
         )
     };
 }
 
 fn read(path: &str) -> Vec<u8> {
-    std::fs::read(path).expect("shared SBP log")
+    std::fs::read(path).expect("fixture SBP log")
 }
 
 /// Independent naive scanner: try a bit-by-bit CRC-16/XMODEM at every 0x55;

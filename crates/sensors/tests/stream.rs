@@ -5,9 +5,9 @@
 use sensors::FramingStats;
 use sensors::stream::{DeviceProtocol, StreamFramer};
 
-fn shared(name: &str) -> Vec<u8> {
+fn fixture(name: &str) -> Vec<u8> {
     let path = format!(
-        "{}/../../../shared/data/sensors/{name}",
+        "{}/../../tests/fixtures/sensors/{name}",
         env!("CARGO_MANIFEST_DIR")
     );
     std::fs::read(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
@@ -111,7 +111,7 @@ fn check(protocol: DeviceProtocol, data: &[u8]) {
 
 #[test]
 fn mip_split_anywhere_equals_whole_stream() {
-    let data = shared("mip_modern_device.bin");
+    let data = fixture("mip_modern_device.bin");
     check(DeviceProtocol::Mip, &data);
     check(
         DeviceProtocol::Mip,
@@ -121,7 +121,7 @@ fn mip_split_anywhere_equals_whole_stream() {
 
 #[test]
 fn sbp_split_anywhere_equals_whole_stream() {
-    let data = shared("sbp_short.sbp");
+    let data = fixture("sbp_short.sbp");
     check(DeviceProtocol::Sbp, &data);
     check(
         DeviceProtocol::Sbp,
@@ -131,7 +131,7 @@ fn sbp_split_anywhere_equals_whole_stream() {
 
 #[test]
 fn nmea_split_anywhere_equals_whole_stream() {
-    let data = shared("nmea_gga_rmc_gsv.log");
+    let data = fixture("nmea_gga_rmc_gsv.log");
     check(DeviceProtocol::Nmea, &data);
     check(
         DeviceProtocol::Nmea,
@@ -141,7 +141,7 @@ fn nmea_split_anywhere_equals_whole_stream() {
 
 #[test]
 fn novatel_split_anywhere_equals_whole_stream() {
-    let data = shared("novatel_bestpos_bestvel_psrdop2.bin");
+    let data = fixture("novatel_bestpos_bestvel_psrdop2.bin");
     check(DeviceProtocol::Novatel, &data);
     check(
         DeviceProtocol::Novatel,

@@ -1,6 +1,7 @@
-//! Acceptance against the shared Ibeo data: the real SICK LD-MRS scan (its
-//! header and point values as listed in ../shared/reference/ibeo-lux-protocol.md
-//! and ../shared/data/PROVENANCE.md), its truncated forms, and the synthetic
+//! Acceptance against the real Ibeo data in tests/fixtures/ibeo: the SICK
+//! LD-MRS scan (its header and point values as listed in
+//! docs/reference/ibeo-lux-protocol.md and tests/fixtures/PROVENANCE.md), its
+//! truncated forms, and the synthetic
 //! message (round trip through our encoder).
 
 use ibeo::encode::{HeaderFields, encode_message, encode_scan_payload};
@@ -9,7 +10,7 @@ use ibeo::{
     ScanPoint, ScannerStatus, StreamFramer, point_time_s, scan_points,
 };
 
-const DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/ibeo/");
+const DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/ibeo/");
 
 fn read(name: &str) -> Vec<u8> {
     std::fs::read(format!("{DIR}{name}")).unwrap_or_else(|e| panic!("{name}: {e}"))
