@@ -36,6 +36,23 @@ const LEAF_POINTS: usize = 24;
 /// Cubes are sized for about this many points each (on a surface).
 const POINTS_PER_CELL: f64 = 8.0;
 
+/// Grids rebuilt at most to bring the points per cube near
+/// [`POINTS_PER_CELL`] (a street needs one, a line two).
+const MAX_CORRECTIONS: usize = 4;
+
+/// A fixed-radius question of [`CellGrid::neighbours`]: how many other
+/// points lie within `radius_m` of each query, counted up to `enough`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RadiusCount {
+    /// The radius, metres (a point at exactly this distance counts).
+    pub radius_m: f64,
+    /// Counting stops here: the answer is min(count, `enough`)
+    /// (`usize::MAX`: the exact count). A radius filter needs no more than
+    /// its minimum, and the bound keeps the work per query small where
+    /// points are dense (a cloud along a line, a stack of duplicates).
+    pub enough: usize,
+}
+
 /// A window's points sorted cube by cube, for exact k-nearest and
 /// fixed-radius queries.
 ///
@@ -57,8 +74,10 @@ pub struct CellGrid {
     cells: [u64; 3],
     /// Octree levels above the cubes: one node (key prefix 0) holds all.
     top_level: u32,
-    /// Slack on every proof of absence, metres (rounding of cube indices).
-    slack_m: f64,
+    /// Slack on every proof of absence along each axis, metres (rounding
+    /// of cube indices: it grows with the coordinates' magnitude on that
+    /// axis, so one absurd axis does not blind the proofs on the others).
+    slack_m: [f64; 3],
     /// Morton key of each sorted point's cube, ascending.
     keys: Vec<u64>,
     /// Positions in cube order, metres.
@@ -578,18 +597,40 @@ impl CellGrid {
             .max(extent[1] * extent[2]);
         let n = points.len().max(1) as f64;
         let mut cell_m = (area * POINTS_PER_CELL / n).sqrt();
-        let grid = CellGrid::sorted(points, min, extent, cell_m);
-        // One correction when the points are not spread as a surface over
-        // the box (walls in a street, a cloud along a line): rescale by the
-        // occupancy measured (the first grid freed first: one grid at a time).
-        let occupied = grid.cell_starts.len().saturating_sub(1).max(1) as f64;
-        let per_cell = n / occupied;
-        if !(POINTS_PER_CELL / 2.0..=POINTS_PER_CELL * 2.0).contains(&per_cell) {
+        let mut grid = CellGrid::sorted(points, min, extent, cell_m);
+        // Corrections when the points are not spread as a surface over the
+        // box (walls in a street, a cloud along a line): rescale by the
+        // occupancy measured, as the occupancy grows with the cube's edge
+        // to the power of the points' dimension — 2 at first, then the
+        // dimension measured between the last two grids (1 for a line, 3
+        // for a volume). The grid before is freed first: one at a time.
+        let mut dimension = 2.0;
+        let mut before: Option<(f64, f64)> = None;
+        for _ in 0..MAX_CORRECTIONS {
+            let per_cell = n / grid.occupied_cubes().max(1) as f64;
+            if (POINTS_PER_CELL / 2.0..=POINTS_PER_CELL * 2.0).contains(&per_cell) {
+                break;
+            }
+            if let Some((cell_before, per_cell_before)) = before {
+                let measured = (per_cell / per_cell_before).ln() / (grid.cell_m / cell_before).ln();
+                if measured.is_finite() {
+                    dimension = measured.clamp(1.0, 3.0);
+                }
+            }
+            before = Some((grid.cell_m, per_cell));
+            cell_m = grid.cell_m * (POINTS_PER_CELL / per_cell).powf(1.0 / dimension);
+            if !(cell_m.is_finite() && cell_m > 0.0) || cell_m == grid.cell_m {
+                break;
+            }
             drop(grid);
-            cell_m *= (POINTS_PER_CELL / per_cell).sqrt();
-            return Ok(CellGrid::sorted(points, min, extent, cell_m));
+            grid = CellGrid::sorted(points, min, extent, cell_m);
         }
         Ok(grid)
+    }
+
+    /// Number of occupied cubes.
+    pub fn occupied_cubes(&self) -> usize {
+        self.cell_starts.len().saturating_sub(1)
     }
 
     fn sorted(points: &[[f64; 3]], origin: [f64; 3], extent: [f64; 3], cell_m: f64) -> CellGrid {
@@ -622,17 +663,13 @@ impl CellGrid {
             .map(|&at| order[at as usize].0)
             .collect();
         cell_starts.push(order.len() as u32);
-        let magnitude = origin
-            .iter()
-            .zip(&extent)
-            .map(|(o, e)| o.abs() + e)
-            .fold(1.0, f64::max);
         CellGrid {
             cell_m,
             origin,
             cells,
             top_level,
-            slack_m: cell_m * 1e-6 + magnitude * 1e-12,
+            slack_m: [0, 1, 2]
+                .map(|a| cell_m * 1e-6 + (origin[a].abs() + extent[a]).max(1.0) * 1e-12),
             keys: order.par_iter().map(|w| w.0).collect(),
             positions: order.par_iter().map(|w| points[w.1 as usize]).collect(),
             original: order.par_iter().map(|w| w.1).collect(),
@@ -697,14 +734,14 @@ impl CellGrid {
         for a in 0..3 {
             if centre[a] > 0 {
                 let face = self.origin[a] + (centre[a] - 1) as f64 * node_m;
-                clearance = clearance.min(q[a] - face);
+                clearance = clearance.min(q[a] - face - self.slack_m[a]);
             }
             if centre[a] + 2 < self.cells[a].div_ceil(1 << level) {
                 let face = self.origin[a] + (centre[a] + 2) as f64 * node_m;
-                clearance = clearance.min(face - q[a]);
+                clearance = clearance.min(face - q[a] - self.slack_m[a]);
             }
         }
-        (clearance - self.slack_m).max(0.0)
+        clearance.max(0.0)
     }
 
     /// [`CellGrid::block`] of cubes (level 0): the 27 cubes lie in at most
@@ -724,12 +761,12 @@ impl CellGrid {
                     .checked_add_signed(d)
                     .filter(|&c| c < self.cells[a])?;
                 let group = ((c >> 2) + 1 - group0[a]) as usize;
-                let lo = self.origin[a] + c as f64 * cell_m - self.slack_m;
+                let lo = self.origin[a] + c as f64 * cell_m - self.slack_m[a];
                 Some((
                     group,
                     spread(c & 3) << a,
                     lo,
-                    lo + cell_m + 2.0 * self.slack_m,
+                    lo + cell_m + 2.0 * self.slack_m[a],
                 ))
             })
         };
@@ -776,8 +813,8 @@ impl CellGrid {
             let span = self.cells[a].div_ceil(1 << level);
             [-1i64, 0, 1].map(|d| {
                 let c = centre[a].checked_add_signed(d).filter(|&c| c < span)?;
-                let lo = self.origin[a] + c as f64 * node_m - self.slack_m;
-                Some((spread(c) << a, lo, lo + node_m + 2.0 * self.slack_m))
+                let lo = self.origin[a] + c as f64 * node_m - self.slack_m[a];
+                Some((spread(c) << a, lo, lo + node_m + 2.0 * self.slack_m[a]))
             })
         };
         let axes = [axis(0), axis(1), axis(2)];
@@ -804,8 +841,8 @@ impl CellGrid {
         let node_m = self.cell_m * (1u64 << level) as f64;
         let mut d2 = 0.0;
         for a in 0..3 {
-            let lo = self.origin[a] + c[a] as f64 * node_m - self.slack_m;
-            let hi = lo + node_m + 2.0 * self.slack_m;
+            let lo = self.origin[a] + c[a] as f64 * node_m - self.slack_m[a];
+            let hi = lo + node_m + 2.0 * self.slack_m[a];
             let d = (lo - q[a]).max(q[a] - hi).max(0.0);
             d2 += d * d;
         }
@@ -856,13 +893,14 @@ impl CellGrid {
     /// Answers, for each of the window's first `queries` points, `answer(index,
     /// position, d2, within)` with `d2` its `k` smallest squared distances to the other
     /// points of the window, ascending, m² (fewer when the window holds
-    /// fewer), and `within` the number of other points within `radius_m`
-    /// (inclusive; 0 without a radius). Exact; in parallel over cubes.
+    /// fewer), and `within` the number of other points within the radius
+    /// of `radius` (inclusive), counted up to its `enough` (0 without a
+    /// radius). Exact; in parallel over cubes.
     pub fn neighbours<T, F>(
         &self,
         queries: usize,
         k: usize,
-        radius_m: Option<f64>,
+        radius: Option<RadiusCount>,
         answer: F,
     ) -> Vec<T>
     where
@@ -871,15 +909,25 @@ impl CellGrid {
     {
         let queries = queries.min(self.positions.len());
         // The octree level whose 3 × 3 × 3 block holds every point within
-        // the radius of a query in its centre node.
-        let radius = radius_m.map(|r| {
-            let mut level = 0;
-            while level < self.top_level && self.cell_m * (1u64 << level) as f64 - self.slack_m < r
-            {
-                level += 1;
-            }
-            (level, r * r)
-        });
+        // the radius of a query in its centre node: on each axis its nodes
+        // are at least the radius wide (slack included), or one cube spans
+        // the axis (the block then reaches both ends of it).
+        let radius = radius.map(
+            |RadiusCount {
+                 radius_m: r,
+                 enough,
+             }| {
+                let short = |level: u32| {
+                    let node_m = self.cell_m * (1u64 << level) as f64;
+                    (0..3).any(|a| self.cells[a] > 1 && node_m - self.slack_m[a] < r)
+                };
+                let mut level = 0;
+                while level < self.top_level && short(level) {
+                    level += 1;
+                }
+                (level, r * r, enough)
+            },
+        );
         let mut sorted_answers = vec![T::default(); self.positions.len()];
         let mut per_cell: Vec<(usize, &mut [T])> = Vec::with_capacity(self.cell_starts.len());
         let mut rest = sorted_answers.as_mut_slice();
@@ -921,7 +969,7 @@ impl CellGrid {
                 // k-th neighbour lies beyond the first (built when needed).
                 let wide = cube.map(|c| c >> 1);
                 let mut wide_ready = false;
-                if let Some((level, _)) = radius {
+                if let Some((level, _, _)) = radius {
                     self.block(level, cube.map(|c| c >> level), radius_block);
                 }
                 for (at, slot) in out.iter_mut().enumerate() {
@@ -969,11 +1017,12 @@ impl CellGrid {
                         }
                     }
                     let within = match radius {
-                        Some((_, r2)) => radius_block
+                        Some((_, r2, enough)) => radius_block
                             .iter()
                             .filter(|node| node.distance2(q) <= r2)
                             .flat_map(|node| node.points.clone())
                             .filter(|&i| i != j && squared_distance(q, &self.positions[i]) <= r2)
+                            .take(enough)
                             .count(),
                         None => 0,
                     };
@@ -1062,5 +1111,19 @@ mod tests {
                 assert_eq!(index.get(k), None, "{n}: absent key {k:#x}");
             }
         }
+    }
+
+    /// The proof of absence on x and y survives an absurd z: the slack
+    /// of each axis follows that axis's coordinates only.
+    #[test]
+    fn an_absurd_axis_does_not_blind_the_proofs_on_the_others() {
+        let pts: Vec<[f64; 3]> = (0..10_000)
+            .map(|i| [f64::from(i % 100) * 0.1, f64::from(i / 100) * 0.1, 1e287])
+            .collect();
+        let grid = CellGrid::new(&pts).unwrap();
+        assert!(grid.slack_m[0] < 1e-6 && grid.slack_m[1] < 1e-6);
+        let q = [5.0, 5.0, 1e287];
+        let cube = [0, 1, 2].map(|a| ((q[a] - grid.origin[a]) / grid.cell_m) as u64);
+        assert!(grid.clearance(0, cube, &q) > 0.5 * grid.cell_m);
     }
 }

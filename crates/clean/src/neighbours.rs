@@ -2,7 +2,7 @@
 //! its margin) on its sorted-cell grid ([`CellGrid`]: exact, f64, squared
 //! Euclidean), in parallel.
 
-use crate::cell_grid::CellGrid;
+use crate::cell_grid::{CellGrid, RadiusCount};
 use crate::config::{RadiusConfig, StatisticalConfig};
 use crate::error::Result;
 
@@ -78,7 +78,13 @@ pub fn grid_answers(
     radius: Option<RadiusConfig>,
 ) -> NeighbourAnswers {
     let k = statistical.map_or(0, |s| s.k);
-    let answers = grid.neighbours(core, k, radius.map(|r| r.radius_m), |_, p, d2, within| {
+    // A radius outlier has fewer than its minimum within the radius: the
+    // count can stop there.
+    let count = radius.map(|r| RadiusCount {
+        radius_m: r.radius_m,
+        enough: r.min_neighbours,
+    });
+    let answers = grid.neighbours(core, k, count, |_, p, d2, within| {
         let (mut mean, mut unproven) = (f32::NAN, false);
         if statistical.is_some() {
             let mut sum = 0.0f64;

@@ -4,7 +4,7 @@
 //! clouds and on LiDAR-like ones (rings on a ground plane, walls, a few
 //! points floating far from everything).
 
-use clean::cell_grid::CellGrid;
+use clean::cell_grid::{CellGrid, RadiusCount};
 
 /// A deterministic pseudo-random sequence in [0, 1).
 struct Lcg(u64);
@@ -39,7 +39,11 @@ fn brute_force(points: &[[f64; 3]], i: usize, k: usize, radius_m: f64) -> (Vec<f
 /// Asserts the grid's answers for the first `queries` points equal brute force.
 fn assert_exact(name: &str, points: &[[f64; 3]], queries: usize, k: usize, radius_m: f64) {
     let grid = CellGrid::new(points).unwrap();
-    let got = grid.neighbours(queries, k, Some(radius_m), |i, p, d2, within| {
+    let count = RadiusCount {
+        radius_m,
+        enough: usize::MAX,
+    };
+    let got = grid.neighbours(queries, k, Some(count), |i, p, d2, within| {
         assert_eq!(p, &points[i]);
         (i, d2.to_vec(), within)
     });
@@ -174,4 +178,91 @@ fn fewer_points_than_k_gives_all_of_them() {
             .neighbours(0, 8, None, |_, _, _, _| ())
             .is_empty()
     );
+}
+
+/// 20 000 points along the y axis (x = z = 0), 0.1 mm apart, with ties.
+fn line_cloud() -> Vec<[f64; 3]> {
+    (0..20_000)
+        .map(|i| [0.0, f64::from(i / 2) * 1e-4, 0.0])
+        .collect()
+}
+
+/// Issue 16, item 16: every point on one line made `filter --sor` take
+/// 109 s (0.3 s normally): the cubes were sized for a surface, so
+/// thousands of points shared a cube and every query scanned them all.
+/// The grid now measures the points' dimension and sizes its cubes for
+/// about eight points each, whatever the shape (the work per query is
+/// bounded by the points per cube, so this is the bound on the time).
+#[test]
+fn sor_on_a_cloud_along_a_line_keeps_a_few_points_per_cube() {
+    let pts = line_cloud();
+    let grid = CellGrid::new(&pts).unwrap();
+    let per_cube = pts.len() as f64 / grid.occupied_cubes() as f64;
+    assert!(
+        (4.0..=16.0).contains(&per_cube),
+        "{per_cube} points per cube, cube {} m",
+        grid.cell_m()
+    );
+    // Still exact (a sample of the queries: brute force is quadratic).
+    assert_exact("line", &pts, 300, 8, 5e-4);
+}
+
+/// A volume and a plane get their cubes sized too (the dimension is
+/// measured, not assumed).
+#[test]
+fn cubes_hold_a_few_points_on_a_volume_and_on_a_plane() {
+    let mut rng = Lcg(5);
+    let volume: Vec<[f64; 3]> = (0..30_000)
+        .map(|_| [rng.next() * 10.0, rng.next() * 10.0, rng.next() * 10.0])
+        .collect();
+    let plane: Vec<[f64; 3]> = (0..30_000)
+        .map(|_| [rng.next() * 10.0, 3.0, rng.next() * 10.0])
+        .collect();
+    for (name, pts) in [("volume", volume), ("plane", plane)] {
+        let grid = CellGrid::new(&pts).unwrap();
+        let per_cube = pts.len() as f64 / grid.occupied_cubes() as f64;
+        assert!(
+            (2.0..=16.0).contains(&per_cube),
+            "{name}: {per_cube} points per cube"
+        );
+    }
+}
+
+/// Issue 16, item 16: `filter --radius 0.5,3` on a line passed 60 s: every
+/// query counted the thousands of points within the radius. A radius
+/// filter needs only to know whether its minimum is reached, so the count
+/// stops there, and it equals brute force's count capped at that minimum.
+#[test]
+fn radius_count_on_a_dense_line_stops_at_enough() {
+    let pts = line_cloud();
+    let grid = CellGrid::new(&pts).unwrap();
+    let count = RadiusCount {
+        radius_m: 0.5,
+        enough: 3,
+    };
+    let within = grid.neighbours(pts.len(), 0, Some(count), |_, _, _, within| within);
+    for i in (0..pts.len()).step_by(997) {
+        let (_, exact) = brute_force(&pts, i, 0, 0.5);
+        assert!(exact > 3);
+        assert_eq!(within[i], exact.min(3), "point {i}");
+    }
+    // Where fewer than `enough` lie within, the count is exact.
+    let sparse = [[0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [5.0, 0.0, 0.0]];
+    let grid = CellGrid::new(&sparse).unwrap();
+    let within = grid.neighbours(3, 0, Some(count), |_, _, _, within| within);
+    assert_eq!(within, vec![1, 1, 0]);
+}
+
+/// Issue 16, item 16: a z offset of 1e287 in a LAS header made
+/// `filter --sor` run past 120 s: the rounding slack of the cube indices
+/// was taken from the largest coordinate of any axis (1e275 m), so no
+/// answer could be proven in the first blocks and every query searched
+/// the whole octree. The slack is now per axis; the answers stay exact.
+#[test]
+fn an_absurd_coordinate_on_one_axis_keeps_the_search_exact() {
+    let mut rng = Lcg(9);
+    let pts: Vec<[f64; 3]> = (0..4000)
+        .map(|_| [rng.next() * 20.0, rng.next() * 20.0, 1e287])
+        .collect();
+    assert_exact("z = 1e287", &pts, 500, 8, 0.3);
 }

@@ -67,9 +67,15 @@ const REAL: [(&str, Option<Format>); 38] = [
     ("ouster/OS-0-32-U1_v2.2.0_1024x10.pcap", Some(Format::Pcap)),
     // Its sensor metadata (JSON), not a stream.
     ("ouster/OS-0-32-U1_v2.2.0_1024x10.json", None),
-    ("ouster/OS-1-128_767798045_1024x10_20230712_120049.pcap", Some(Format::Pcap)),
+    (
+        "ouster/OS-1-128_767798045_1024x10_20230712_120049.pcap",
+        Some(Format::Pcap),
+    ),
     // Its sensor metadata (JSON), not a stream.
-    ("ouster/OS-1-128_767798045_1024x10_20230712_120049.json", None),
+    (
+        "ouster/OS-1-128_767798045_1024x10_20230712_120049.json",
+        None,
+    ),
     ("ouster/OS-1-32-G_v2.1.1_1024x10.pcap", Some(Format::Pcap)),
     // Its sensor metadata (JSON), not a stream.
     ("ouster/OS-1-32-G_v2.1.1_1024x10.json", None),
