@@ -9,8 +9,11 @@ use clap::{Args, Subcommand};
 use georef::heading_calibration::{
     CourseSource, HeadingCalibrationOptions, HeadingEstimate, estimate_heading_offset,
 };
+use georef::navigation_input::{NavigationSettings, load_navigation};
 use georef::rig::Rig;
 use serde_json::json;
+
+use crate::input::{MappedFiles, navigation_source};
 
 #[derive(Debug, Subcommand)]
 pub enum CalibrateCommand {
@@ -62,13 +65,13 @@ pub fn run(cmd: CalibrateCommand) -> Result<()> {
 
 fn heading(args: HeadingArgs) -> Result<()> {
     let rig = Rig::load(&args.rig)?;
-    let nav = crate::convert::load_navigation(
-        &rig,
+    let source = navigation_source(
         args.session.as_deref(),
         args.imu.as_deref(),
         args.gnss.as_deref(),
-        args.sbet_week,
     )?;
+    let settings = NavigationSettings::from_rig(&rig, args.sbet_week);
+    let nav = load_navigation(source, &settings, &MappedFiles)?;
     if nav.attitudes.is_empty() || nav.positions.is_empty() {
         bail!(
             "need GPS-timed attitude samples and position fixes: have {} and {}",

@@ -7,16 +7,16 @@ use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, ValueEnum};
 use georef::capture_scan::{CaptureScan, scan_capture_with_progress};
 use georef::convert::{ConvertOptions, ConvertSummary, HourSource, convert};
-use georef::navigation::{Navigation, read_log, read_session_with_progress};
-use georef::rig::{GnssFormat, ImuFormat, Rig};
+use georef::navigation::Navigation;
+use georef::navigation_input::{NavigationSettings, load_navigation};
+use georef::rig::Rig;
 use georef::trajectory::{OrientationInterp, PositionInterp};
 use georef::velodyne_input::InputOptions;
-use sensors::detect::Format;
 use serde_json::json;
 use vlp16::Calibration;
 use vlp16::{FiringAzimuth, FiringTime};
 
-use crate::input::InputBytes;
+use crate::input::{InputBytes, MappedFiles, navigation_source};
 use crate::progress::bytes_bar;
 
 /// Orientation interpolation.
@@ -120,74 +120,6 @@ pub struct ConvertArgs {
     pub json: bool,
 }
 
-fn imu_format(f: ImuFormat) -> Option<Format> {
-    match f {
-        ImuFormat::Mip => Some(Format::Mip),
-        ImuFormat::Csv => Some(Format::Csv),
-        ImuFormat::Sbet => Some(Format::Sbet),
-        ImuFormat::Ros2 => Some(Format::Mcap),
-    }
-}
-
-fn gnss_format(f: GnssFormat) -> Option<Format> {
-    match f {
-        GnssFormat::Sbp => Some(Format::Sbp),
-        GnssFormat::Novatel => Some(Format::Novatel),
-        GnssFormat::Nmea => Some(Format::Nmea),
-        GnssFormat::Sbet => Some(Format::Sbet),
-        GnssFormat::Csv => Some(Format::Csv),
-        GnssFormat::Ros2 => Some(Format::Mcap),
-    }
-}
-
-pub(crate) fn read_navigation_file(
-    path: &Path,
-    format: Option<Format>,
-    sbet_week: Option<u32>,
-) -> Result<Navigation> {
-    let input = InputBytes::open(path)?;
-    let bytes = input.bytes();
-    let nav = if format == Some(Format::Mcap)
-        || sensors::detect::container_magic(bytes) == Some(Format::Mcap)
-    {
-        // Pages behind the reading point leave the resident set (an hour's
-        // session is larger than the memory budget).
-        read_session_with_progress(bytes, &|done| {
-            input.release_before(done.saturating_sub(16 << 20))
-        })
-    } else {
-        read_log(bytes, format, sbet_week)
-    };
-    nav.with_context(|| format!("{}", path.display()))
-}
-
-/// The IMU and GNSS measurements of a session, or of an IMU log and a GNSS
-/// log (the GNSS file's positions replace an INS's in the IMU file).
-pub(crate) fn load_navigation(
-    rig: &Rig,
-    session: Option<&Path>,
-    imu: Option<&Path>,
-    gnss: Option<&Path>,
-    sbet_week: Option<u32>,
-) -> Result<Navigation> {
-    if let Some(session) = session {
-        return read_navigation_file(session, Some(Format::Mcap), sbet_week);
-    }
-    let (Some(imu), Some(gnss)) = (imu, gnss) else {
-        bail!("give --session, or --imu and --gnss");
-    };
-    let mut nav = read_navigation_file(imu, rig.imu.format.and_then(imu_format), sbet_week)?;
-    if gnss != imu {
-        let other = read_navigation_file(gnss, rig.gnss.format.and_then(gnss_format), sbet_week)?;
-        // The IMU file's positions (an INS) give way to the GNSS file's.
-        if !other.positions.is_empty() {
-            nav.positions.clear();
-        }
-        nav.merge(other);
-    }
-    Ok(nav)
-}
-
 /// What the first pass over the LiDAR input found.
 enum LidarScan {
     /// Velodyne packets, scanned.
@@ -250,15 +182,14 @@ pub fn run(args: ConvertArgs) -> Result<()> {
     // over the inputs (both over the same file for a session): they run at
     // once. Navigation errors are still reported first.
     let (navigation, lidar) = std::thread::scope(|scope| {
-        let navigation = scope.spawn(|| match &args.session {
-            Some(session) => load_navigation(&rig, Some(session), None, None, args.sbet_week),
-            None => load_navigation(
-                &rig,
-                None,
+        let navigation = scope.spawn(|| {
+            let source = navigation_source(
+                args.session.as_deref(),
                 args.imu.as_deref(),
                 args.gnss.as_deref(),
-                args.sbet_week,
-            ),
+            )?;
+            let settings = NavigationSettings::from_rig(&rig, args.sbet_week);
+            Ok(load_navigation(source, &settings, &MappedFiles)?)
         });
         let lidar = input
             .as_ref()

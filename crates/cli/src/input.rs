@@ -3,7 +3,8 @@
 use std::fs::File;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
+use georef::navigation_input::{LogFile, LogOpener, NavigationSource};
 
 /// A whole input file, memory-mapped (or read, for empty files).
 pub enum InputBytes {
@@ -13,11 +14,13 @@ pub enum InputBytes {
 
 impl InputBytes {
     pub fn open(path: &Path) -> Result<InputBytes> {
-        let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-        let len = file
-            .metadata()
-            .with_context(|| format!("cannot stat {}", path.display()))?
-            .len();
+        InputBytes::map(path).with_context(|| format!("cannot open {}", path.display()))
+    }
+
+    /// Maps `path` (the operating system's error when it cannot).
+    pub fn map(path: &Path) -> std::io::Result<InputBytes> {
+        let file = File::open(path)?;
+        let len = file.metadata()?.len();
         if len == 0 {
             return Ok(InputBytes::Empty);
         }
@@ -26,8 +29,7 @@ impl InputBytes {
         // it would fault; that is the usual contract of memory-mapped input
         // (as in ripgrep), accepted for zero-copy parsing of large captures.
         #[allow(unsafe_code)]
-        let map = unsafe { memmap2::Mmap::map(&file) }
-            .with_context(|| format!("cannot map {}", path.display()))?;
+        let map = unsafe { memmap2::Mmap::map(&file) }?;
         // Read-ahead for the sequential passes (a hint; failure is harmless).
         let _ = map.advise(memmap2::Advice::Sequential);
         Ok(InputBytes::Mapped(map))
@@ -58,5 +60,41 @@ impl InputBytes {
             InputBytes::Mapped(m) => m,
             InputBytes::Empty => &[],
         }
+    }
+}
+
+impl LogFile for InputBytes {
+    fn bytes(&self) -> &[u8] {
+        InputBytes::bytes(self)
+    }
+
+    fn release_before(&self, upto: u64) {
+        InputBytes::release_before(self, upto)
+    }
+}
+
+/// Opens navigation logs and sessions memory-mapped, releasing the pages
+/// behind the reader (an hour's session is larger than the memory budget).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MappedFiles;
+
+impl LogOpener for MappedFiles {
+    type File = InputBytes;
+
+    fn open(&self, path: &Path) -> std::io::Result<InputBytes> {
+        InputBytes::map(path)
+    }
+}
+
+/// The navigation files of `--session`, or of `--imu` and `--gnss`.
+pub fn navigation_source<'a>(
+    session: Option<&'a Path>,
+    imu: Option<&'a Path>,
+    gnss: Option<&'a Path>,
+) -> Result<NavigationSource<'a>> {
+    match (session, imu, gnss) {
+        (Some(session), _, _) => Ok(NavigationSource::Session(session)),
+        (None, Some(imu), Some(gnss)) => Ok(NavigationSource::Logs { imu, gnss }),
+        _ => bail!("give --session, or --imu and --gnss"),
     }
 }

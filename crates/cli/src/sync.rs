@@ -7,12 +7,12 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use georef::capture_scan::scan_capture;
 use georef::clock_sync::SyncConfig;
+use georef::navigation_input::{NavigationSettings, NavigationSource, load_navigation};
 use georef::time_sync::{StreamClock, attitude_clock, fix_clock, lidar_clock};
 use georef::velodyne_input::{Container, InputOptions};
 use serde_json::{Value, json};
 
-use crate::convert::read_navigation_file;
-use crate::input::InputBytes;
+use crate::input::{InputBytes, MappedFiles};
 
 #[derive(Debug, Args)]
 pub struct SyncArgs {
@@ -117,7 +117,11 @@ pub fn run(args: SyncArgs) -> Result<()> {
             }
         }
         if container == Some(Container::Mcap) {
-            let nav = read_navigation_file(path, Some(sensors::detect::Format::Mcap), None)?;
+            let nav = load_navigation(
+                NavigationSource::Session(path),
+                &NavigationSettings::default(),
+                &MappedFiles,
+            )?;
             if !nav.attitudes.is_empty() {
                 clocks.push(
                     attitude_clock(&nav.attitudes, config)

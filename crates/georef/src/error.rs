@@ -106,6 +106,25 @@ pub enum Error {
     /// The Velodyne decoder could not be set up (model, calibration).
     #[error(transparent)]
     Velodyne(#[from] vlp16::Error),
+    /// A navigation log or session could not be opened.
+    #[error("cannot open {}", path.display())]
+    Open {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A navigation log or session could not be read (the source says
+    /// where in the file).
+    #[error("{}", path.display())]
+    NavigationFile {
+        /// The file.
+        path: PathBuf,
+        /// What went wrong in it.
+        #[source]
+        source: Box<Error>,
+    },
     /// The input holds nothing this operation can use.
     #[error("{0}")]
     NoData(String),

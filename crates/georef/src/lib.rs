@@ -14,6 +14,7 @@ pub mod ibeo_input;
 pub mod las_output;
 pub mod live;
 pub mod navigation;
+pub mod navigation_input;
 pub mod pipeline;
 pub mod rig;
 pub mod sensor_cloud;
