@@ -597,32 +597,6 @@ fn cpu_seconds() -> Option<f64> {
     Some((utime + stime) / ticks)
 }
 
-/// The fix quality a GNSS message reports, if it is a position message.
-fn fix_of(stream: &SessionStream, data: &[u8]) -> Option<FixQuality> {
-    match stream {
-        SessionStream::Sbp => {
-            let frame = sensors::sbp::SbpFrame::parse(data, 0).ok()?;
-            match sensors::sbp::SbpNavMessage::decode(&frame).ok()?? {
-                sensors::sbp::SbpNavMessage::PosLlh(m) => {
-                    sensors::sbp::fix_quality_current(m.flags)
-                }
-                sensors::sbp::SbpNavMessage::BaselineNed(m) => {
-                    sensors::sbp::fix_quality_current(m.flags)
-                }
-                _ => None,
-            }
-        }
-        SessionStream::Nmea => {
-            let sentence = sensors::nmea::Framer::new(data).next()?;
-            match sensors::nmea::decode(&sentence).ok()?? {
-                sensors::nmea::Nmea::Gga(g) => Some(g.fix_quality()),
-                _ => None,
-            }
-        }
-        _ => None,
-    }
-}
-
 pub fn run(args: RecordArgs) -> Result<()> {
     let rig_text = std::fs::read_to_string(&args.rig)
         .with_context(|| format!("cannot read {}", args.rig.display()))?;
@@ -750,7 +724,7 @@ pub fn run(args: RecordArgs) -> Result<()> {
                     Err(_) => lux.bad_messages += 1,
                 },
                 SessionStream::Sbp | SessionStream::Nmea => {
-                    if let Some(q) = fix_of(&m.stream, &m.data) {
+                    if let Some(q) = sensors::gnss_fix::fix_quality(&m.stream, &m.data) {
                         fix = Some(q);
                     }
                 }

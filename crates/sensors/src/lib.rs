@@ -22,6 +22,7 @@ pub mod ros2;
 
 pub mod csv;
 pub mod detect;
+pub mod gnss_fix;
 pub mod mip;
 pub mod nmea;
 pub mod novatel;
