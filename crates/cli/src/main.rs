@@ -15,7 +15,6 @@ mod quicklook;
 mod record;
 mod replay;
 mod simulate;
-mod study;
 mod sync;
 
 use std::process::ExitCode;

@@ -113,7 +113,7 @@ pub fn run(args: SimulateArgs) -> Result<()> {
 }
 
 /// The study's options, the report defaulting to `default_report`.
-fn study_options(args: &SimulateArgs, default_report: &str) -> Result<crate::study::StudyOptions> {
+fn study_options(args: &SimulateArgs, default_report: &str) -> Result<study::StudyOptions> {
     let report = args
         .report
         .clone()
@@ -121,7 +121,7 @@ fn study_options(args: &SimulateArgs, default_report: &str) -> Result<crate::stu
     if let Some(parent) = report.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).with_context(|| format!("{}", parent.display()))?;
     }
-    Ok(crate::study::StudyOptions {
+    Ok(study::StudyOptions {
         work_dir: args.output.clone(),
         report,
         quick: args.quick,
@@ -130,7 +130,7 @@ fn study_options(args: &SimulateArgs, default_report: &str) -> Result<crate::stu
 
 fn run_comparison(args: &SimulateArgs) -> Result<()> {
     let options = study_options(args, "docs/lidar-comparison.md")?;
-    let r = crate::study::lidars::run(&options)?;
+    let r = study::lidars::run(&options)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&r)?);
         return Ok(());
@@ -152,7 +152,7 @@ fn run_comparison(args: &SimulateArgs) -> Result<()> {
 
 fn run_study(args: &SimulateArgs) -> Result<()> {
     let options = study_options(args, "docs/accuracy.md")?;
-    let results = crate::study::run(&options)?;
+    let results = study::run(&options)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&results)?);
         return Ok(());

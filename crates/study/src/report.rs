@@ -3,12 +3,12 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use crate::error::{Result, io_at};
 use georef::las_output::{CloudOptions, CloudPoints, CloudWriter, ExtraDimension, ExtraType};
 use inspect::chart::{Chart, Series, SeriesStyle, render_chart};
 use inspect::{Colouring, QuicklookOptions, render_quicklook};
 
-use super::{CorrectionRow, RangeBin, Reference, Session, StudyOptions, StudyResults};
+use crate::{CorrectionRow, RangeBin, Reference, Session, StudyOptions, StudyResults};
 
 /// Within this ratio a measured effect "agrees" with its closed form.
 pub const AGREEMENT: f64 = 0.10;
@@ -38,7 +38,7 @@ pub(super) fn top_view(
     name: &str,
 ) -> Result<()> {
     let dir = image_dir(options);
-    std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
+    std::fs::create_dir_all(&dir).map_err(io_at(&dir))?;
     let points = (0..reference.cloud.len()).filter_map(|i| {
         let t = reference.truth[i]?;
         let p = reference.cloud.xyz[i];
@@ -212,7 +212,7 @@ fn bins_table(out: &mut String, bins: &[RangeBin], measured: &str) {
 /// Writes the Markdown report and its charts.
 pub(super) fn write(results: &StudyResults, options: &StudyOptions) -> Result<()> {
     let dir = image_dir(options);
-    std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
+    std::fs::create_dir_all(&dir).map_err(io_at(&dir))?;
     let rel = dir
         .file_name()
         .map(|s| s.to_string_lossy().into_owned())
@@ -477,8 +477,7 @@ pub(super) fn write(results: &StudyResults, options: &StudyOptions) -> Result<()
          quantisation.*\n"
     );
     let tmp = options.report.with_extension("md.tmp");
-    std::fs::write(&tmp, md).with_context(|| format!("{}", tmp.display()))?;
-    std::fs::rename(&tmp, &options.report)
-        .with_context(|| format!("{}", options.report.display()))?;
+    std::fs::write(&tmp, md).map_err(io_at(&tmp))?;
+    std::fs::rename(&tmp, &options.report).map_err(io_at(&options.report))?;
     Ok(())
 }

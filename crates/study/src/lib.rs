@@ -1,4 +1,6 @@
-//! `lidar-georef simulate --study`: the accuracy report.
+//! The accuracy study behind `lidar-georef simulate --study` (report
+//! `docs/accuracy.md`) and, in [`lidars`], the VLP-16 / LUX 4 comparison
+//! behind `simulate --compare-lidars` (`docs/lidar-comparison.md`).
 //!
 //! Every correction of the pipeline is switched off once and measured
 //! against the simulator's ground truth: each scenario is simulated, then
@@ -9,14 +11,19 @@
 //! index, interpolation fraction, velocities) and set beside the measured
 //! effect, the point-by-point distance between the two clouds.
 
+#![deny(unsafe_code, missing_docs)]
+
 mod cloud;
+pub mod error;
 pub mod lidars;
 mod report;
+
+pub use error::{Error, Result};
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use error::{StepContext, io_at, read_file};
 use georef::capture_scan::scan_capture;
 use georef::convert::{ConvertOptions, ConvertSummary, convert};
 use georef::rig::{ClockSource, Rig};
@@ -28,12 +35,12 @@ use vlp16::{FiringAzimuth, FiringTime, Model};
 
 use cloud::{StudyCloud, rms};
 
-const FIGURE_EIGHT: &str = include_str!("../../../../tests/fixtures/scenes/rover_figure8.toml");
+const FIGURE_EIGHT: &str = include_str!("../../../tests/fixtures/scenes/rover_figure8.toml");
 const HOST_CLOCKS: &str =
-    include_str!("../../../../tests/fixtures/scenes/rover_figure8_host_clocks.toml");
+    include_str!("../../../tests/fixtures/scenes/rover_figure8_host_clocks.toml");
 const HEADING_SHUTTLE: &str =
-    include_str!("../../../../tests/fixtures/scenes/heading_bias_shuttle.toml");
-const POLISHED_WALL: &str = include_str!("../../../../tests/fixtures/scenes/polished_wall.toml");
+    include_str!("../../../tests/fixtures/scenes/heading_bias_shuttle.toml");
+const POLISHED_WALL: &str = include_str!("../../../tests/fixtures/scenes/polished_wall.toml");
 
 /// How the study runs.
 #[derive(Debug, Clone)]
@@ -216,11 +223,11 @@ struct Session {
 impl Session {
     fn simulate(work: &Path, name: &str, scene: Scene) -> Result<Session> {
         let dir = work.join(name);
-        let sim = Simulation::new(scene).with_context(|| format!("scene {name}"))?;
+        let sim = Simulation::new(scene).step(|| format!("scene {name}"))?;
         let summary = sim
             .run(&dir)
-            .with_context(|| format!("simulating {name} into {}", dir.display()))?;
-        let truth_bytes = std::fs::read(dir.join("truth_points.bin"))?;
+            .step(|| format!("simulating {name} into {}", dir.display()))?;
+        let truth_bytes = read_file(&dir.join("truth_points.bin"))?;
         let truth = TruthIndex::new(
             TruthPoint::read_all(&truth_bytes),
             &sim.lidar_calibration().rings,
@@ -243,7 +250,7 @@ impl Session {
         rig: &Rig,
         options: &ConvertOptions,
     ) -> Result<(ConvertSummary, StudyCloud)> {
-        let bytes = std::fs::read(self.dir.join("session.mcap"))?;
+        let bytes = read_file(&self.dir.join("session.mcap"))?;
         let navigation = georef::navigation::read_session(&bytes)?;
         let scan = scan_capture(&bytes, options.input)?;
         let out = self.dir.join(format!("{label}.las"));
@@ -257,7 +264,7 @@ impl Session {
             None,
             &|_| {},
         )
-        .with_context(|| format!("{}: convert {label}", self.name))?;
+        .step(|| format!("{}: convert {label}", self.name))?;
         let cloud = StudyCloud::read(&out)?;
         Ok((summary, cloud))
     }
@@ -279,11 +286,13 @@ impl<'s> Reference<'s> {
         let truth = cloud.match_truth(&session.truth, tolerance_s);
         let matched = truth.iter().filter(|t| t.is_some()).count();
         if matched < cloud.len() * 99 / 100 || matched == 0 {
-            bail!(
-                "{}: only {matched} of {} points matched a true firing",
-                session.name,
-                cloud.len()
-            );
+            return Err(Error::Unusable {
+                found: format!(
+                    "{}: only {matched} of {} points matched a true firing",
+                    session.name,
+                    cloud.len()
+                ),
+            });
         }
         Ok(Reference { cloud, truth })
     }
@@ -312,7 +321,7 @@ impl<'r, 's> Variant<'r, 's> {
         let pairs = reference
             .cloud
             .align_to(&cloud)
-            .context("pairing with the reference")?;
+            .step(|| "pairing with the reference".to_owned())?;
         Ok(Variant {
             reference,
             cloud,
@@ -398,7 +407,7 @@ fn bin_of(range_m: f64) -> Option<usize> {
 pub fn run(options: &StudyOptions) -> Result<StudyResults> {
     let started = Instant::now();
     let work = &options.work_dir;
-    std::fs::create_dir_all(work).with_context(|| format!("{}", work.display()))?;
+    std::fs::create_dir_all(work).map_err(io_at(work))?;
     let quick = options.quick;
     let base = figure_eight(quick)?;
     let duration_s = base.duration_s;
@@ -793,7 +802,7 @@ fn heading_study(work: &Path, quick: bool) -> Result<(CorrectionRow, HeadingStud
     let bias_deg = scene.imu.heading_bias_deg;
     let session = Session::simulate(work, "heading_navigation", scene.clone())?;
     let navigation =
-        georef::navigation::read_session(&std::fs::read(session.dir.join("session.mcap"))?)?;
+        georef::navigation::read_session(&read_file(&session.dir.join("session.mcap"))?)?;
     let estimate = estimate_heading_offset(
         &navigation.attitudes,
         &navigation.positions,
@@ -972,11 +981,13 @@ fn rotor_azimuth_errors() -> Result<[f64; 2]> {
             decoder.decode_in_context(&views, k, 0.0, &mut batch)?;
         }
         if batch.len() != exact.len() {
-            bail!(
-                "rotor study: {} points for {} firings",
-                batch.len(),
-                exact.len()
-            );
+            return Err(Error::Unusable {
+                found: format!(
+                    "rotor study: {} points for {} firings",
+                    batch.len(),
+                    exact.len()
+                ),
+            });
         }
         // The first and last packets' fits are one-sided.
         let per_packet = exact.len() / views.len();
@@ -1056,7 +1067,9 @@ fn noise_study(work: &Path, base: &Scene, study: &StudyOptions) -> Result<NoiseP
         }
     }
     if n == 0 {
-        bail!("noise study: no point matched its truth");
+        return Err(Error::Unusable {
+            found: "noise study: no point matched its truth".into(),
+        });
     }
     let by_range = bins
         .iter()

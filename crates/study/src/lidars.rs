@@ -12,7 +12,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use crate::error::{Error, Result, StepContext, io_at, read_file};
 use georef::ibeo_convert::{IbeoConvertOptions, convert_ibeo};
 use georef::ibeo_input::IbeoContainer;
 use georef::las_output::{ExtraDimension, ExtraType};
@@ -24,10 +24,10 @@ use serde::Serialize;
 use simulate::world::Shape;
 use simulate::{Scene, TruthIndex, TruthPoint, World};
 
-use super::cloud::{StudyCloud, rms};
-use super::{Reference, Session, StudyOptions, base_options};
+use crate::cloud::{StudyCloud, rms};
+use crate::{Reference, Session, StudyOptions, base_options};
 
-const STREET: &str = include_str!("../../../../tests/fixtures/scenes/lux_street.toml");
+const STREET: &str = include_str!("../../../tests/fixtures/scenes/lux_street.toml");
 
 /// Side of the cells counted as "seen", metres.
 pub const CELL_M: f64 = 0.2;
@@ -150,15 +150,27 @@ fn cell_of(p: &Vector3<f64>) -> (i64, i64, i64) {
 
 /// A LUX cloud as the study reads clouds: `ring` holds the layer.
 fn read_lux_cloud(path: &Path) -> Result<StudyCloud> {
-    let mut reader = las::Reader::from_path(path).with_context(|| format!("{}", path.display()))?;
-    let data = reader
-        .read_all()
-        .with_context(|| format!("{}", path.display()))?;
+    let mut reader = las::Reader::from_path(path).map_err(|source| Error::Las {
+        path: path.to_owned(),
+        source,
+    })?;
+    let data = reader.read_all().map_err(|source| Error::Las {
+        path: path.to_owned(),
+        source,
+    })?;
     let mut cloud = StudyCloud::default();
     for (i, p) in data.points().enumerate() {
-        let p = p.with_context(|| format!("{}: point {i}", path.display()))?;
+        let p = p.map_err(|source| Error::LasPoint {
+            path: path.to_owned(),
+            index: i,
+            source,
+        })?;
         let (Some(t), Some(&layer)) = (p.gps_time, p.extra_bytes.get(3)) else {
-            bail!("{}: point {i} lacks a GPS time or a layer", path.display());
+            return Err(Error::PointLacks {
+                path: path.to_owned(),
+                index: i,
+                lacks: "lacks a GPS time or a layer",
+            });
         };
         cloud.xyz.push(Vector3::new(p.x, p.y, p.z));
         cloud.time_gps_s.push(t + 1.0e9);
@@ -230,7 +242,7 @@ fn sensor_results(
 fn cloud_to_cloud(direction: &str, a: &Path, b: &Path) -> Result<CloudToCloud> {
     let tree = PointTree::new(inspect::cloud::read_points(b, None)?)?;
     let r: DistanceReport = inspect::cloud_to_cloud(a, &tree, &CompareOptions::default())
-        .with_context(|| format!("{} against {}", a.display(), b.display()))?;
+        .step(|| format!("{} against {}", a.display(), b.display()))?;
     Ok(CloudToCloud {
         direction: direction.to_owned(),
         points: r.stats.count,
@@ -244,8 +256,7 @@ fn cloud_to_cloud(direction: &str, a: &Path, b: &Path) -> Result<CloudToCloud> {
 /// Runs the comparison and writes its report.
 pub fn run(options: &StudyOptions) -> Result<ComparisonResults> {
     let started = Instant::now();
-    std::fs::create_dir_all(&options.work_dir)
-        .with_context(|| format!("{}", options.work_dir.display()))?;
+    std::fs::create_dir_all(&options.work_dir).map_err(io_at(&options.work_dir))?;
     let mut scene = Scene::from_toml_str(STREET)?;
     if options.quick {
         scene.duration_s = 0.6;
@@ -257,12 +268,12 @@ pub fn run(options: &StudyOptions) -> Result<ComparisonResults> {
     // VLP-16: convert as the study does, matched to its truth.
     let (_, vlp_cloud) = session.convert("vlp16", &session.rig, &base_options())?;
     let vlp = Reference::new(&session, vlp_cloud, 2e-6)?;
-    let vlp_truth = TruthPoint::read_all(&std::fs::read(session.dir.join("truth_points.bin"))?);
+    let vlp_truth = TruthPoint::read_all(&read_file(&session.dir.join("truth_points.bin"))?);
     let vlp_firings = session.summary.lidar_firings;
 
     // LUX: convert from the same session's /lidar/ibeo channel.
     let lux_rig = Rig::load(session.dir.join("rig_lux.toml"))?;
-    let bytes = std::fs::read(session.dir.join("session.mcap"))?;
+    let bytes = read_file(&session.dir.join("session.mcap"))?;
     let navigation = georef::navigation::read_session(&bytes)?;
     let lux_las = session.dir.join("lux4.las");
     let lux_summary = convert_ibeo(
@@ -279,15 +290,17 @@ pub fn run(options: &StudyOptions) -> Result<ComparisonResults> {
         None,
         &|_| {},
     )
-    .context("LUX convert")?;
+    .step(|| "LUX convert".to_owned())?;
     let lux_truth_points =
-        TruthPoint::read_all(&std::fs::read(session.dir.join("truth_points_lux.bin"))?);
+        TruthPoint::read_all(&read_file(&session.dir.join("truth_points_lux.bin"))?);
     let lux_index = TruthIndex::new(lux_truth_points.clone(), &[0, 1, 2, 3]);
     let lux_cloud = read_lux_cloud(&lux_las)?;
     let lux_matched = lux_cloud.match_truth(&lux_index, 1e-6);
     let lux_firings = session.summary.lux_firings;
     if lux_summary.scans == 0 {
-        bail!("the LUX produced no scan");
+        return Err(Error::Unusable {
+            found: "the LUX produced no scan".into(),
+        });
     }
 
     let sensors = vec![
@@ -414,7 +427,7 @@ fn write_report(
     truths: [&[TruthPoint]; 2],
 ) -> Result<()> {
     let dir = image_dir(options);
-    std::fs::create_dir_all(&dir).with_context(|| format!("{}", dir.display()))?;
+    std::fs::create_dir_all(&dir).map_err(io_at(&dir))?;
     let folder = dir
         .file_name()
         .map(|s| s.to_string_lossy().into_owned())
@@ -548,6 +561,6 @@ fn write_report(
             c.coverage_of_other * 100.0
         );
     }
-    std::fs::write(&options.report, md).with_context(|| format!("{}", options.report.display()))?;
+    std::fs::write(&options.report, md).map_err(io_at(&options.report))?;
     Ok(())
 }

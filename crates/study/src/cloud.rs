@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
+use crate::error::{Error, Result};
 use nalgebra::Vector3;
 use simulate::{TruthIndex, TruthPoint};
 
@@ -26,23 +26,32 @@ pub struct StudyCloud {
 impl StudyCloud {
     /// Reads a LAS/LAZ file written by `convert` (extra bytes `ring`, `range`).
     pub fn read(path: &Path) -> Result<StudyCloud> {
-        let mut reader =
-            las::Reader::from_path(path).with_context(|| format!("{}", path.display()))?;
-        let data = reader
-            .read_all()
-            .with_context(|| format!("{}", path.display()))?;
+        let mut reader = las::Reader::from_path(path).map_err(|source| Error::Las {
+            path: path.to_owned(),
+            source,
+        })?;
+        let data = reader.read_all().map_err(|source| Error::Las {
+            path: path.to_owned(),
+            source,
+        })?;
         let mut cloud = StudyCloud::default();
         for (i, p) in data.points().enumerate() {
-            let p = p.with_context(|| format!("{}: point {i}", path.display()))?;
+            let p = p.map_err(|source| Error::LasPoint {
+                path: path.to_owned(),
+                index: i,
+                source,
+            })?;
+            let lacks = |lacks| Error::PointLacks {
+                path: path.to_owned(),
+                index: i,
+                lacks,
+            };
             let Some(t) = p.gps_time else {
-                bail!("{}: point {i} has no GPS time", path.display());
+                return Err(lacks("has no GPS time"));
             };
             let e = &p.extra_bytes;
             if e.len() < 6 {
-                bail!(
-                    "{}: point {i} lacks the ring and range extra bytes",
-                    path.display()
-                );
+                return Err(lacks("lacks the ring and range extra bytes"));
             }
             cloud.xyz.push(Vector3::new(p.x, p.y, p.z));
             cloud.time_gps_s.push(t + 1.0e9);
@@ -118,7 +127,11 @@ impl StudyCloud {
             }
         }
         if paired < RUN {
-            bail!("the two clouds share no run of {RUN} returns: not the same packets");
+            return Err(Error::Unusable {
+                found: format!(
+                    "the two clouds share no run of {RUN} returns: not the same packets"
+                ),
+            });
         }
         Ok(pairs)
     }
