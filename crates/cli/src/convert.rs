@@ -4,58 +4,20 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
-use clap::{Args, ValueEnum};
+use clap::Args;
 use georef::capture_scan::{CaptureScan, scan_capture_with_progress};
 use georef::convert::{ConvertOptions, ConvertSummary, HourSource, convert};
+use georef::ibeo_input::IbeoInputOptions;
 use georef::navigation::Navigation;
 use georef::navigation_input::{NavigationSettings, load_navigation};
 use georef::rig::Rig;
-use georef::trajectory::{OrientationInterp, PositionInterp};
 use georef::velodyne_input::InputOptions;
 use serde_json::json;
 use vlp16::Calibration;
-use vlp16::{FiringAzimuth, FiringTime};
 
+use crate::args::{FiringAzimuthArg, FiringTimeArg, InterpArg, LayerOrderArg, PositionArg};
+use crate::convert_output::{ConvertSettings, convert_and_filter};
 use crate::input::{InputBytes, MappedFiles, navigation_source};
-use crate::progress::bytes_bar;
-
-/// Orientation interpolation.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum InterpArg {
-    /// SLERP of the attitude between samples (right).
-    Slerp,
-    /// The seed's linear blend of rotated points (for comparison only).
-    Linear,
-}
-
-/// Position interpolation.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum PositionArg {
-    /// Straight line between fixes.
-    Linear,
-    /// Cubic Hermite where fixes carry velocity.
-    Hermite,
-}
-
-/// Where each firing's beam points.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum FiringAzimuthArg {
-    /// On the rotor line fitted over neighbouring packets, at each firing's time (right).
-    Rotor,
-    /// Block azimuths as rounded by the sensor (0.01°), firings turned from them.
-    Blocks,
-    /// Every firing of a sequence at the sequence's azimuth (the seed's; for comparison only).
-    Sequence,
-}
-
-/// Which time each point carries.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum FiringTimeArg {
-    /// Each firing's own time (right).
-    Firing,
-    /// The packet's timestamp for all its points (the seed's; for comparison only).
-    Packet,
-}
 
 #[derive(Debug, Args)]
 #[command(group = clap::ArgGroup::new("inputs").required(true).args(["session", "lidar"]))]
@@ -106,18 +68,45 @@ pub struct ConvertArgs {
     #[arg(long, default_value_t = 12002)]
     pub ibeo_port: u16,
     /// Ibeo layer numbering: which layer is the lowest beam.
-    #[arg(long, value_enum, default_value_t = crate::decode::LayerOrderArg::Layer0Lowest)]
-    pub ibeo_layer_order: crate::decode::LayerOrderArg,
+    #[arg(long, value_enum, default_value_t = LayerOrderArg::Layer0Lowest)]
+    pub ibeo_layer_order: LayerOrderArg,
     /// Filters applied to the finished cloud (as `lidar-georef filter`):
     /// convert writes beside the output, filters into it, removes its own.
     #[command(flatten)]
-    pub filters: crate::filter::FilterArgs,
+    pub filters: crate::filtering::FilterArgs,
     /// No progress bar.
     #[arg(short, long)]
     pub quiet: bool,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+impl ConvertArgs {
+    /// The run's settings: every option mapped to what the library and the
+    /// output stage take, once.
+    pub fn settings(&self) -> Result<ConvertSettings> {
+        Ok(ConvertSettings {
+            output: self.output.clone(),
+            trajectory_out: self.trajectory_out.clone(),
+            orientation: self.interp.into(),
+            position: self.position_interp.into(),
+            firing_azimuth: self.firing_azimuth.into(),
+            firing_time: self.firing_time.into(),
+            velodyne_input: InputOptions {
+                data_port: self.data_port,
+                position_port: self.position_port,
+            },
+            ibeo_input: IbeoInputOptions {
+                tcp_port: self.ibeo_port,
+            },
+            ibeo_layer_order: self.ibeo_layer_order.into(),
+            filters: self.filters.config()?,
+            tiles: self.filters.tiles(),
+            quiet: self.quiet || self.json,
+            json: self.json,
+        })
+    }
 }
 
 /// What the first pass over the LiDAR input found.
@@ -131,23 +120,22 @@ enum LidarScan {
 
 /// Scans the LiDAR input, releasing its pages behind the scan.
 fn scan_lidar(
-    args: &ConvertArgs,
+    settings: &ConvertSettings,
     rig: &Rig,
     input: &InputBytes,
-    input_options: InputOptions,
     lidar_path: &Path,
 ) -> Result<LidarScan> {
     let bytes = input.bytes();
-    if let Some(container) = crate::convert_ibeo::ibeo_container(args, rig, bytes)? {
+    if let Some(container) = crate::convert_ibeo::ibeo_container(settings, rig, bytes)? {
         return Ok(LidarScan::Ibeo(container));
     }
-    let scan = scan_capture_with_progress(bytes, input_options, &|done| {
+    let scan = scan_capture_with_progress(bytes, settings.velodyne_input, &|done| {
         input.release_before(done.saturating_sub(16 << 20))
     })
     .with_context(|| format!("{}", lidar_path.display()))?;
     // No Velodyne packets: an Ibeo LUX stream in the capture or session?
     if scan.model.is_none()
-        && let Some(container) = crate::convert_ibeo::detect(args, bytes)
+        && let Some(container) = crate::convert_ibeo::detect(settings, bytes)
     {
         return Ok(LidarScan::Ibeo(container));
     }
@@ -156,6 +144,7 @@ fn scan_lidar(
 
 pub fn run(args: ConvertArgs) -> Result<()> {
     let started = Instant::now();
+    let settings = args.settings()?;
     let rig = Rig::load(&args.rig)?;
     let calibration = match rig.calibration_path(&args.rig) {
         Some(path) => {
@@ -174,10 +163,6 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         (None, None) => bail!("give --session, or --lidar with --imu and --gnss"),
     };
     let input = InputBytes::open(&lidar_path);
-    let input_options = InputOptions {
-        data_port: args.data_port,
-        position_port: args.position_port,
-    };
     // The navigation and the scan of the capture are two independent passes
     // over the inputs (both over the same file for a session): they run at
     // once. Navigation errors are still reported first.
@@ -188,13 +173,13 @@ pub fn run(args: ConvertArgs) -> Result<()> {
                 args.imu.as_deref(),
                 args.gnss.as_deref(),
             )?;
-            let settings = NavigationSettings::from_rig(&rig, args.sbet_week);
-            Ok(load_navigation(source, &settings, &MappedFiles)?)
+            let nav_settings = NavigationSettings::from_rig(&rig, args.sbet_week);
+            Ok(load_navigation(source, &nav_settings, &MappedFiles)?)
         });
         let lidar = input
             .as_ref()
             .map_err(|e| anyhow!("{e:#}"))
-            .and_then(|input| scan_lidar(&args, &rig, input, input_options, &lidar_path));
+            .and_then(|input| scan_lidar(&settings, &rig, input, &lidar_path));
         let navigation = navigation
             .join()
             .unwrap_or_else(|_| Err(anyhow!("reading the navigation panicked")));
@@ -219,7 +204,7 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         LidarScan::Velodyne(scan) => *scan,
         LidarScan::Ibeo(container) => {
             return crate::convert_ibeo::run(
-                &args,
+                &settings,
                 &rig,
                 &lidar_path,
                 &input,
@@ -236,31 +221,18 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         );
     }
     let options = ConvertOptions {
-        input: input_options,
-        orientation: match args.interp {
-            InterpArg::Slerp => OrientationInterp::Slerp,
-            InterpArg::Linear => OrientationInterp::LinearBlendOfRotatedPoints,
-        },
-        position: match args.position_interp {
-            PositionArg::Linear => PositionInterp::Linear,
-            PositionArg::Hermite => PositionInterp::CubicHermite,
-        },
+        input: settings.velodyne_input,
+        orientation: settings.orientation,
+        position: settings.position,
         calibration,
         model: None,
-        firing_azimuth: match args.firing_azimuth {
-            FiringAzimuthArg::Rotor => FiringAzimuth::Rotor,
-            FiringAzimuthArg::Blocks => FiringAzimuth::Blocks,
-            FiringAzimuthArg::Sequence => FiringAzimuth::PerSequence,
-        },
-        firing_time: match args.firing_time {
-            FiringTimeArg::Firing => FiringTime::PerFiring,
-            FiringTimeArg::Packet => FiringTime::PerPacket,
-        },
+        firing_azimuth: settings.firing_azimuth,
+        firing_time: settings.firing_time,
     };
     // The scan touched every page; converting reads them again in order.
     input.release_before(u64::MAX);
     convert_and_filter(
-        &args,
+        &settings,
         &lidar_path,
         &input,
         started,
@@ -279,94 +251,6 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         |summary, elapsed| summary_json(&args, &lidar_path, &navigation, summary, elapsed),
         |summary, elapsed| print_summary(&args, summary, &navigation, elapsed),
     )
-}
-
-/// What converting any LiDAR shares: with filters, the cloud goes to an
-/// intermediate file beside the output (same extension, so the same format)
-/// that is filtered into the output; a progress bar over the input's bytes
-/// (its pages released 16 MiB behind, the decoding context); then the JSON
-/// report or the printed summary, with the filters' counts.
-pub(crate) fn convert_and_filter<S, E>(
-    args: &ConvertArgs,
-    lidar_path: &Path,
-    input: &InputBytes,
-    started: Instant,
-    convert: impl FnOnce(&Path, &(dyn Fn(u64) + Sync)) -> std::result::Result<S, E>,
-    report: impl FnOnce(&S, f64) -> serde_json::Value,
-    print: impl FnOnce(&S, f64),
-) -> Result<()>
-where
-    E: std::error::Error + Send + Sync + 'static,
-{
-    let filter_config = args.filters.config()?;
-    let unfiltered = filter_config.as_ref().map(|_| {
-        let mut name = args.output.file_name().unwrap_or_default().to_os_string();
-        name.push(".unfiltered.");
-        name.push(args.output.extension().unwrap_or_default());
-        args.output.with_file_name(name)
-    });
-    let bar = bytes_bar(
-        input.bytes().len() as u64,
-        args.quiet || args.json,
-        "convert",
-    );
-    let summary = convert(unfiltered.as_deref().unwrap_or(&args.output), &|done| {
-        bar.set_position(done);
-        input.release_before(done.saturating_sub(16 << 20));
-    })
-    .with_context(|| {
-        format!(
-            "converting {} into {}",
-            lidar_path.display(),
-            args.output.display()
-        )
-    })?;
-    bar.finish_and_clear();
-    let filtered = match (&filter_config, &unfiltered) {
-        (Some(config), Some(path)) => {
-            let result = crate::filter::run_filters(
-                path,
-                &args.output,
-                config,
-                &args.filters.tiles(),
-                args.quiet || args.json,
-            );
-            let _ = std::fs::remove_file(path);
-            Some((config, result?))
-        }
-        _ => None,
-    };
-    let elapsed = started.elapsed().as_secs_f64();
-    if args.json {
-        let mut report = report(&summary, elapsed);
-        if let Some((config, f)) = &filtered {
-            report["filter"] = crate::filter::summary_json(f, config);
-            report["points_out"] = json!(f.points_out);
-        }
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        print(&summary, elapsed);
-        if let Some((config, f)) = &filtered {
-            crate::filter::print_summary(f, config);
-        }
-    }
-    Ok(())
-}
-
-/// The navigation part of a convert report: formats, the track's samples
-/// and fixes, untimed measurements.
-pub(crate) fn navigation_json(
-    nav: &Navigation,
-    track: &georef::trajectory::TrackStats,
-) -> serde_json::Value {
-    json!({
-        "formats": nav.formats,
-        "attitude_samples": track.attitude_samples,
-        "attitude_invalid": track.attitude_invalid,
-        "fixes_used": track.fixes_used,
-        "fixes_below_required_quality": track.fixes_below_quality,
-        "untimed_measurements": nav.untimed,
-    })
 }
 
 fn summary_json(
@@ -400,13 +284,13 @@ fn summary_json(
                 HourSource::HostClock => "host-clock",
                 HourSource::ReceiveTime => "receive-time",
             },
-            "host_clock_sync": s.clocks.iter().map(crate::sync::clock_json).collect::<Vec<_>>(),
+            "host_clock_sync": s.clocks.iter().map(crate::reports::clock_json).collect::<Vec<_>>(),
             "lidar_hour_start_unix_s": s.hour_start_unix,
             "leap_seconds": s.leap_seconds,
             "points_gps_s": s.time_span_s.map(|(a, b)| json!([a, b])),
             "trajectory_gps_s": [s.trajectory_span_s.0, s.trajectory_span_s.1],
         },
-        "navigation": crate::convert::navigation_json(nav, &s.track),
+        "navigation": crate::reports::navigation_json(nav, &s.track),
         "trajectory_rows": s.trajectory_rows,
         "bounds": {"min": s.cloud.min, "max": s.cloud.max},
         "container_error": s.container_error,
@@ -451,7 +335,7 @@ fn print_summary(args: &ConvertArgs, s: &ConvertSummary, nav: &Navigation, elaps
         );
     }
     for c in &s.clocks {
-        println!("  {}", crate::sync::clock_line(c));
+        println!("  {}", crate::reports::clock_line(c));
     }
     if let Some(rows) = s.trajectory_rows {
         println!("  trajectory csv {rows} rows");

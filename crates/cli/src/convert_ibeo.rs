@@ -6,37 +6,29 @@ use std::time::Instant;
 
 use anyhow::{Result, bail};
 use georef::ibeo_convert::{IbeoConvertOptions, IbeoConvertSummary, IbeoTimeSource, convert_ibeo};
-use georef::ibeo_input::{IbeoContainer, IbeoInputOptions, detect_ibeo};
+use georef::ibeo_input::{IbeoContainer, detect_ibeo};
 use georef::navigation::Navigation;
 use georef::rig::Rig;
-use georef::trajectory::{OrientationInterp, PositionInterp};
 use serde_json::json;
 
-use crate::convert::{ConvertArgs, InterpArg, PositionArg};
-use crate::decode::LayerOrderArg;
+use crate::convert_output::{ConvertSettings, convert_and_filter};
 use crate::input::InputBytes;
-
-fn input_options(args: &ConvertArgs) -> IbeoInputOptions {
-    IbeoInputOptions {
-        tcp_port: args.ibeo_port,
-    }
-}
 
 /// The Ibeo container of the LiDAR input when the rig names a LUX (an
 /// error if the input holds no Ibeo message), or when the input is an
 /// `.idc` file; `None` otherwise (a Velodyne input, or one to scan first).
 pub fn ibeo_container(
-    args: &ConvertArgs,
+    settings: &ConvertSettings,
     rig: &Rig,
     bytes: &[u8],
 ) -> Result<Option<IbeoContainer>> {
     if rig.lidar.model.is_ibeo() {
-        return match detect_ibeo(bytes, input_options(args)) {
+        return match detect_ibeo(bytes, settings.ibeo_input) {
             Some(c) => Ok(Some(c)),
             None => bail!(
                 "the rig's lidar.model is \"LUX4\", but the LiDAR input holds no Ibeo messages \
                  (an .idc file, TCP port {} in a capture, or an MCAP /lidar/ibeo channel)",
-                args.ibeo_port
+                settings.ibeo_input.tcp_port
             ),
         };
     }
@@ -47,13 +39,13 @@ pub fn ibeo_container(
 }
 
 /// The Ibeo container of an input in which no Velodyne packet was found.
-pub fn detect(args: &ConvertArgs, bytes: &[u8]) -> Option<IbeoContainer> {
-    detect_ibeo(bytes, input_options(args))
+pub fn detect(settings: &ConvertSettings, bytes: &[u8]) -> Option<IbeoContainer> {
+    detect_ibeo(bytes, settings.ibeo_input)
 }
 
-/// Runs the Ibeo `convert` and prints its summary.
+/// Runs the Ibeo `convert` and prints its summary (`args`: convert's settings).
 pub fn run(
-    args: &ConvertArgs,
+    args: &ConvertSettings,
     rig: &Rig,
     lidar_path: &Path,
     input: &InputBytes,
@@ -63,21 +55,12 @@ pub fn run(
 ) -> Result<()> {
     let bytes = input.bytes();
     let options = IbeoConvertOptions {
-        input: input_options(args),
-        orientation: match args.interp {
-            InterpArg::Slerp => OrientationInterp::Slerp,
-            InterpArg::Linear => OrientationInterp::LinearBlendOfRotatedPoints,
-        },
-        position: match args.position_interp {
-            PositionArg::Linear => PositionInterp::Linear,
-            PositionArg::Hermite => PositionInterp::CubicHermite,
-        },
-        layer_order: match args.ibeo_layer_order {
-            LayerOrderArg::Layer0Lowest => ibeo::LayerOrder::Layer0Lowest,
-            LayerOrderArg::Layer0Highest => ibeo::LayerOrder::Layer0Highest,
-        },
+        input: args.ibeo_input,
+        orientation: args.orientation,
+        position: args.position,
+        layer_order: args.ibeo_layer_order,
     };
-    crate::convert::convert_and_filter(
+    convert_and_filter(
         args,
         lidar_path,
         input,
@@ -108,7 +91,7 @@ fn time_source_name(s: IbeoTimeSource) -> &'static str {
 }
 
 fn summary_json(
-    args: &ConvertArgs,
+    args: &ConvertSettings,
     lidar: &Path,
     nav: &Navigation,
     s: &IbeoConvertSummary,
@@ -134,16 +117,16 @@ fn summary_json(
             "scans_without_host_time": s.scans_without_host_time,
         },
         "first_bad_message": s.first_bad_message.as_ref().map(|b| format!("{}: {}", b.place, b.reason)),
-        "framing": crate::info::ibeo_framing_json(&s.input),
-        "tcp": crate::info::ibeo_tcp_json(&s.input),
+        "framing": crate::reports::ibeo_framing_json(&s.input),
+        "tcp": crate::reports::ibeo_tcp_json(&s.input),
         "time": {
             "lidar_time_from": time_source_name(s.time_source),
-            "host_clock_sync": s.clocks.iter().map(crate::sync::clock_json).collect::<Vec<_>>(),
+            "host_clock_sync": s.clocks.iter().map(crate::reports::clock_json).collect::<Vec<_>>(),
             "leap_seconds": s.leap_seconds,
             "points_gps_s": s.time_span_s.map(|(a, b)| json!([a, b])),
             "trajectory_gps_s": [s.trajectory_span_s.0, s.trajectory_span_s.1],
         },
-        "navigation": crate::convert::navigation_json(nav, &s.track),
+        "navigation": crate::reports::navigation_json(nav, &s.track),
         "trajectory_rows": s.trajectory_rows,
         "bounds": {"min": s.cloud.min, "max": s.cloud.max},
         "container_error": s.input.container_error,
@@ -152,7 +135,7 @@ fn summary_json(
     })
 }
 
-fn print_summary(args: &ConvertArgs, s: &IbeoConvertSummary, nav: &Navigation, elapsed: f64) {
+fn print_summary(args: &ConvertSettings, s: &IbeoConvertSummary, nav: &Navigation, elapsed: f64) {
     println!("georeferenced → {} ({})", args.output.display(), s.crs);
     println!("  model          Ibeo LUX4 ({})", s.container.name());
     println!(
@@ -191,7 +174,7 @@ fn print_summary(args: &ConvertArgs, s: &IbeoConvertSummary, nav: &Navigation, e
         );
     }
     for c in &s.clocks {
-        println!("  {}", crate::sync::clock_line(c));
+        println!("  {}", crate::reports::clock_line(c));
     }
     if let Some(rows) = s.trajectory_rows {
         println!("  trajectory csv {rows} rows");

@@ -16,17 +16,9 @@ use georef::velodyne_input::InputOptions;
 use serde_json::json;
 use vlp16::{Calibration, DecoderConfig, Model, ReturnSelection};
 
+use crate::args::LayerOrderArg;
 use crate::input::InputBytes;
 use crate::progress::bytes_bar;
-
-/// Which Ibeo layer is the lowest beam (the sources disagree).
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum LayerOrderArg {
-    /// Layer 0 at −1.2° (Ibeo SDK, SICK, snark).
-    Layer0Lowest,
-    /// Layer 0 at +1.2°.
-    Layer0Highest,
-}
 
 /// Which returns to keep.
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -311,10 +303,7 @@ fn run_ibeo(
             tcp_port: args.ibeo_port,
         },
         points: ibeo::PointConfig {
-            layer_order: match args.ibeo_layer_order {
-                LayerOrderArg::Layer0Lowest => ibeo::LayerOrder::Layer0Lowest,
-                LayerOrderArg::Layer0Highest => ibeo::LayerOrder::Layer0Highest,
-            },
+            layer_order: args.ibeo_layer_order.into(),
             min_range_m: args.min_range,
             max_range_m: args.max_range,
         },
@@ -371,8 +360,8 @@ fn ibeo_summary_json(args: &DecodeArgs, s: &IbeoDecodeSummary, elapsed: f64) -> 
             "bad_messages": s.bad_messages,
         },
         "first_bad_message": s.first_bad_message.as_ref().map(|b| json!({"at": b.place.to_string(), "reason": b.reason})),
-        "framing": crate::info::ibeo_framing_json(&s.input),
-        "tcp": crate::info::ibeo_tcp_json(&s.input),
+        "framing": crate::reports::ibeo_framing_json(&s.input),
+        "tcp": crate::reports::ibeo_tcp_json(&s.input),
         "container_error": s.input.container_error,
         "time": match s.time {
             IbeoCloudTime::Gps { leap_seconds } => json!({"kind": "gps", "leap_seconds": leap_seconds}),

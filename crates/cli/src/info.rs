@@ -219,8 +219,8 @@ fn ibeo_json(s: &IbeoSummary) -> Value {
         "kind": "ibeo-lux",
         "model": "Ibeo LUX / SICK LD-MRS (0x2202 scans)",
         "messages": counts(&s.data_types),
-        "framing": crate::info::ibeo_framing_json(&s.input),
-        "tcp": crate::info::ibeo_tcp_json(&s.input),
+        "framing": crate::reports::ibeo_framing_json(&s.input),
+        "tcp": crate::reports::ibeo_tcp_json(&s.input),
         "scans": s.scans,
         "missing_scans": s.missing_scans,
         "scan_rate_hz": s.scan_rate_hz,
@@ -591,33 +591,6 @@ fn print_outline(out: &mut String, value: &Value, depth: usize) {
             }
         }
     }
-}
-
-/// The framing counts of an Ibeo input, for the JSON reports of `info`,
-/// `decode` and `convert`.
-pub(crate) fn ibeo_framing_json(input: &georef::ibeo_input::IbeoInputCounts) -> Value {
-    let f = &input.framing;
-    json!({
-        "messages": f.messages,
-        "skipped_bytes": f.skipped_bytes,
-        "rejected_headers": f.rejected_headers,
-        "truncated_tail_bytes": f.truncated_tail_bytes,
-        "previous_size_mismatches": f.previous_size_mismatches,
-    })
-}
-
-/// The TCP reassembly counts of an Ibeo input (pcap), or null.
-pub(crate) fn ibeo_tcp_json(input: &georef::ibeo_input::IbeoInputCounts) -> Value {
-    json!(input.tcp.map(|t| json!({
-        "segments": t.segments,
-        "streams": t.streams,
-        "bytes": t.bytes,
-        "retransmitted_segments": t.retransmitted_segments,
-        "duplicate_bytes": t.duplicate_bytes,
-        "out_of_order_segments": t.out_of_order_segments,
-        "gaps": t.gaps,
-        "gap_bytes": t.gap_bytes,
-    })))
 }
 
 #[cfg(test)]

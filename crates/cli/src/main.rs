@@ -2,6 +2,8 @@
 //! IMU and RTK GNSS logs. This binary only parses arguments, reports
 //! progress and prints summaries; the work is done by the libraries.
 
+// Commands: each maps its options to library settings and prints; none
+// uses another (`convert_ibeo` is the Ibeo half of `convert`).
 mod calibrate;
 mod compare;
 mod convert;
@@ -9,13 +11,20 @@ mod convert_ibeo;
 mod decode;
 mod filter;
 mod info;
-mod input;
-mod progress;
 mod quicklook;
 mod record;
 mod replay;
 mod simulate;
 mod sync;
+
+// What the commands share.
+mod args;
+mod convert_output;
+mod endpoints;
+mod filtering;
+mod input;
+mod progress;
+mod reports;
 
 use std::process::ExitCode;
 
@@ -31,7 +40,7 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Velodyne packets (pcap, pcapng) to a LAS/LAZ cloud in the LiDAR frame.
+    /// Velodyne packets or Ibeo LUX scans to a LAS/LAZ cloud in the LiDAR frame.
     Decode(decode::DecodeArgs),
     /// What is in captures and logs: model, rates, time span, gaps, counts.
     Info(info::InfoArgs),

@@ -14,8 +14,8 @@ use clap::Args;
 use sensors::mcap::{SessionReader, SessionStream};
 use serde_json::json;
 
+use crate::endpoints::{parse_addr, parse_ibeo_addr, parse_serial};
 use crate::input::InputBytes;
-use crate::record::{parse_addr, parse_serial};
 
 #[derive(Debug, Args)]
 pub struct ReplayArgs {
@@ -116,7 +116,7 @@ pub fn run(args: ReplayArgs) -> Result<()> {
     let mut lux = match &args.lidar_tcp {
         Some(a) => Some(serve_tcp(
             "LiDAR",
-            crate::record::parse_ibeo_addr(a).context("--lidar-tcp")?,
+            parse_ibeo_addr(a).context("--lidar-tcp")?,
         )?),
         None => None,
     };

@@ -8,11 +8,12 @@ use clap::Args;
 use georef::capture_scan::scan_capture;
 use georef::clock_sync::SyncConfig;
 use georef::navigation_input::{NavigationSettings, NavigationSource, load_navigation};
-use georef::time_sync::{StreamClock, attitude_clock, fix_clock, lidar_clock};
+use georef::time_sync::{attitude_clock, fix_clock, lidar_clock};
 use georef::velodyne_input::{Container, InputOptions};
 use serde_json::{Value, json};
 
 use crate::input::{InputBytes, MappedFiles};
+use crate::reports::{clock_json, clock_line};
 
 #[derive(Debug, Args)]
 pub struct SyncArgs {
@@ -28,64 +29,6 @@ pub struct SyncArgs {
     /// Print the report as JSON.
     #[arg(long)]
     pub json: bool,
-}
-
-/// One stream's synchronisation as JSON.
-pub fn clock_json(c: &StreamClock) -> Value {
-    let segments: Vec<Value> = c
-        .report
-        .segments
-        .iter()
-        .map(|s| {
-            json!({
-                "first_sample": s.first_index,
-                "samples": s.samples,
-                "sensor_span_s": [s.sensor_start_s, s.sensor_end_s],
-                "offset_s": s.mapping.offset_s,
-                "skew_ppm": s.mapping.skew * 1e6,
-                "reference_sensor_s": s.mapping.reference_s,
-                "residual_latency_s": {
-                    "min": s.latency.min_s, "median": s.latency.median_s, "p95": s.latency.p95_s, "max": s.latency.max_s,
-                },
-            })
-        })
-        .collect();
-    let primary = c.report.primary();
-    json!({
-        "stream": c.stream,
-        "samples": c.report.samples,
-        "rejected": c.report.rejected,
-        "known_delay_s": c.known_delay_s,
-        "offset_s": primary.map(|s| s.mapping.offset_s),
-        "skew_ppm": primary.map(|s| s.mapping.skew * 1e6),
-        "residual_latency_median_s": primary.map(|s| s.latency.median_s),
-        "segments": segments,
-    })
-}
-
-/// One stream's synchronisation as a summary line.
-pub fn clock_line(c: &StreamClock) -> String {
-    match c.report.primary() {
-        Some(s) => format!(
-            "{:<5} host − sensor {:+.6} s, skew {:+.2} ppm, latency beyond the known {:.3} ms: median {:.3} ms, \
-             p95 {:.3} ms, max {:.3} ms ({} samples, {} segment{})",
-            c.stream,
-            s.mapping.offset_s,
-            s.mapping.skew * 1e6,
-            c.known_delay_s * 1e3,
-            s.latency.median_s * 1e3,
-            s.latency.p95_s * 1e3,
-            s.latency.max_s * 1e3,
-            c.report.samples,
-            c.report.segments.len(),
-            if c.report.segments.len() == 1 {
-                ""
-            } else {
-                "s"
-            }
-        ),
-        None => format!("{:<5} no samples", c.stream),
-    }
 }
 
 pub fn run(args: SyncArgs) -> Result<()> {
