@@ -157,3 +157,88 @@ pub fn rms(values: impl IntoIterator<Item = f64>) -> f64 {
     }
     if n == 0 { 0.0 } else { (sum / n as f64).sqrt() }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A cloud of `n` distinct returns (ring, raw range, intensity differ
+    /// from point to point), as if decoded from one run of packets.
+    fn returns(n: usize) -> StudyCloud {
+        let mut c = StudyCloud::default();
+        for i in 0..n {
+            c.xyz.push(Vector3::new(i as f64, 0.0, 0.0));
+            c.time_gps_s.push(1.0e9 + i as f64 * 1e-5);
+            c.ring.push((i % 16) as u16);
+            c.range_bits.push((5.0 + i as f32 * 0.01).to_bits());
+            c.intensity.push((i % 256) as u16);
+        }
+        c
+    }
+
+    fn without(c: &StudyCloud, dropped: &[std::ops::Range<usize>]) -> StudyCloud {
+        let keep = |i: usize| !dropped.iter().any(|r| r.contains(&i));
+        let mut out = StudyCloud::default();
+        for i in (0..c.len()).filter(|&i| keep(i)) {
+            out.xyz.push(c.xyz[i]);
+            out.time_gps_s.push(c.time_gps_s[i]);
+            out.ring.push(c.ring[i]);
+            out.range_bits.push(c.range_bits[i]);
+            out.intensity.push(c.intensity[i]);
+        }
+        out
+    }
+
+    #[test]
+    fn align_pairs_every_return_across_points_either_cloud_dropped() {
+        let full = returns(2000);
+        let dropped = [100..110, 900..905, 1990..2000];
+        let partial = without(&full, &dropped);
+        // Full against partial: dropped points unpaired, the others at
+        // their index in the partial cloud.
+        let pairs = full.align_to(&partial).unwrap();
+        let mut next = 0;
+        for (i, pair) in pairs.iter().enumerate() {
+            if dropped.iter().any(|r| r.contains(&i)) {
+                assert_eq!(*pair, None, "point {i}");
+            } else {
+                assert_eq!(*pair, Some(next), "point {i}");
+                next += 1;
+            }
+        }
+        assert_eq!(next, partial.len());
+        // Partial against full: every point paired, skipping the gaps.
+        let back = partial.align_to(&full).unwrap();
+        for (j, pair) in back.iter().enumerate() {
+            assert_eq!(pair.map(|i| pairs[i]), Some(Some(j)), "point {j}");
+        }
+    }
+
+    #[test]
+    fn clouds_of_other_packets_do_not_pair() {
+        let a = returns(500);
+        let mut b = returns(500);
+        for r in &mut b.range_bits {
+            *r ^= 1;
+        }
+        assert!(matches!(a.align_to(&b), Err(Error::Unusable { .. })));
+    }
+
+    #[test]
+    fn rms_of_known_values() {
+        assert_eq!(rms([3.0, 4.0]), 12.5f64.sqrt());
+        assert_eq!(rms([-2.0; 7]), 2.0);
+        assert_eq!(rms(std::iter::empty()), 0.0);
+    }
+
+    #[test]
+    fn reading_a_missing_cloud_names_it() {
+        let path = Path::new("/nonexistent/reference.las");
+        let err = StudyCloud::read(path).unwrap_err();
+        assert!(
+            matches!(&err, Error::Las { path: p, .. } if p == path),
+            "{err:?}"
+        );
+        assert_eq!(err.to_string(), "/nonexistent/reference.las");
+    }
+}
