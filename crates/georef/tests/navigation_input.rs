@@ -13,7 +13,7 @@ use georef::rig::{GnssFormat, ImuFormat};
 use sensors::mcap::{SessionStream, SessionWriter};
 use sensors::records::{FixPosition, FixQuality};
 
-const SENSORS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/sensors/");
+const SENSORS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/sensors/");
 
 fn log(name: &str) -> PathBuf {
     PathBuf::from(SENSORS).join(name)

@@ -7,7 +7,7 @@ use sensors::FixQuality;
 use sensors::gnss_fix::fix_quality;
 use sensors::mcap::SessionStream;
 
-const DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/sensors/");
+const DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/fixtures/sensors/");
 
 fn read(name: &str) -> Vec<u8> {
     std::fs::read(format!("{DIR}{name}")).expect("shared sensor log")
