@@ -27,11 +27,10 @@ use crate::capture_scan::CaptureScan;
 use crate::clock_sync::SyncConfig;
 use crate::error::{Error, Result};
 use crate::geodesy::{Geodetic, LocalTangentPlane, UtmZone, ZoneRule};
-use crate::las_output::{
-    CloudOptions, CloudSummary, FORMAT6_RECORD_LEN, LasTime, PackedSlab, RecordPacker,
-};
+use crate::las_output::{CloudOptions, CloudSummary, LasTime, PackedSlab, RecordPacker};
 use crate::navigation::Navigation;
-use crate::pipeline::{self, BatchColumns, ExtraLayout, PacketClock, PointStage, StageDrops};
+use crate::pipeline::{PointStage, PoseDrops};
+use crate::points::{PointFrame, SensorPoints};
 use crate::rig::{ClockSource, LidarModel, OutputCrs, Rig};
 use crate::time_sync::{
     MappedPacketClock, StreamClock, attitude_clock, fix_clock, lidar_clock, retime_attitudes,
@@ -41,15 +40,9 @@ use crate::trajectory::{
     MountedPoseSpan, NoPose, OrientationInterp, PoseCursor, PoseTrack, PositionInterp, TrackConfig,
     TrackStats,
 };
+use crate::velodyne::{self, PacketClock};
 use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
 use sensors::records::{AttitudeSample, PositionFix};
-
-/// Stage drop index: no pose, outside the trajectory.
-pub const DROP_OUTSIDE: usize = 0;
-/// Stage drop index: no pose, across a gap.
-pub const DROP_GAP: usize = 1;
-/// Stage drop index: no pose, no fix of the required quality.
-pub const DROP_FIX: usize = 2;
 
 /// How `convert` runs, beyond the rig file.
 #[derive(Debug, Clone, Default)]
@@ -247,13 +240,13 @@ pub struct GeorefStage {
     pub chain: GeorefChain,
 }
 
-impl PointStage for GeorefStage {
+impl<B: SensorPoints> PointStage<B> for GeorefStage {
     fn process(
         &self,
-        batch: &PointBatch,
+        batch: &B,
         packer: &RecordPacker,
         out: &mut PackedSlab,
-        drops: &mut StageDrops,
+        drops: &mut PoseDrops,
     ) {
         self.chain.process(&self.track, batch, packer, out, drops);
     }
@@ -261,17 +254,15 @@ impl PointStage for GeorefStage {
 
 impl GeorefChain {
     /// Packs the points of `batch` that have a pose on `track` into `out`
-    /// in the output frame (metres), counting the others in `drops`
-    /// ([`DROP_OUTSIDE`], [`DROP_GAP`], [`DROP_FIX`]).
-    pub fn process(
+    /// in the output frame (metres), counting the others in `drops`.
+    pub fn process<B: SensorPoints>(
         &self,
         track: &PoseTrack,
-        batch: &PointBatch,
+        batch: &B,
         packer: &RecordPacker,
         out: &mut PackedSlab,
-        drops: &mut StageDrops,
+        drops: &mut PoseDrops,
     ) {
-        let columns = BatchColumns::new(batch);
         let cursor = track.cursor();
         match self.orientation {
             OrientationInterp::Slerp => {
@@ -280,87 +271,71 @@ impl GeorefChain {
                     span: None,
                     chain: self,
                 };
-                self.pack(&columns, &mut poses, packer, out, drops);
+                self.pack(batch, &mut poses, packer, out, drops);
             }
             OrientationInterp::LinearBlendOfRotatedPoints => {
                 let mut poses = BlendedPoses {
                     cursor,
                     chain: self,
                 };
-                self.pack(&columns, &mut poses, packer, out, drops);
+                self.pack(batch, &mut poses, packer, out, drops);
             }
         }
     }
 
-    /// Packs the points of `columns` at their ENU positions `world(t, p)`
-    /// (`p` in the LiDAR frame, metres) in the output frame.
+    /// Packs the points of `batch` at their ENU positions `world(t, p)`
+    /// (`p` in the sensor frame, metres) in the output frame.
     #[inline(always)]
-    fn pack(
+    fn pack<B: SensorPoints>(
         &self,
-        columns: &BatchColumns<'_>,
+        batch: &B,
         world: &mut impl SensorToWorld,
         packer: &RecordPacker,
         out: &mut PackedSlab,
-        drops: &mut StageDrops,
+        drops: &mut PoseDrops,
     ) {
         match &self.frame {
             // The common case, with the frame's match out of the loop.
-            OutputFrame::Enu(_) => self.pack_in(
-                columns,
-                world,
-                |e| Some([e.x, e.y, e.z]),
-                packer,
-                out,
-                drops,
-            ),
-            frame => self.pack_in(
-                columns,
-                world,
-                |e| frame.from_enu(e).ok(),
-                packer,
-                out,
-                drops,
-            ),
+            OutputFrame::Enu(_) => {
+                self.pack_in(batch, world, |e| Some([e.x, e.y, e.z]), packer, out, drops)
+            }
+            frame => self.pack_in(batch, world, |e| frame.from_enu(e).ok(), packer, out, drops),
         }
     }
 
     #[inline(always)]
-    fn pack_in(
+    fn pack_in<B: SensorPoints>(
         &self,
-        columns: &BatchColumns<'_>,
+        batch: &B,
         world: &mut impl SensorToWorld,
         output: impl Fn(&Vector3<f64>) -> Option<[f64; 3]>,
         packer: &RecordPacker,
         out: &mut PackedSlab,
-        drops: &mut StageDrops,
+        drops: &mut PoseDrops,
     ) {
-        let mut filler = packer.filler::<{ FORMAT6_RECORD_LEN + 6 }>(out, columns.len());
-        for i in 0..columns.len() {
-            let t = columns.time_s(i);
-            let p_lidar = Vector3::from(columns.sensor_xyz(i));
-            let enu = match world.world(t, &p_lidar) {
+        let place = |t: f64, p: [f64; 3]| {
+            let enu = match world.world(t, &Vector3::from(p)) {
                 Ok(p) => p,
                 Err(NoPose::OutsideTrack) => {
-                    drops[DROP_OUTSIDE] += 1;
-                    continue;
+                    drops.outside_trajectory += 1;
+                    return None;
                 }
                 Err(NoPose::Gap) => {
-                    drops[DROP_GAP] += 1;
-                    continue;
+                    drops.gap += 1;
+                    return None;
                 }
                 Err(NoPose::NoFix) => {
-                    drops[DROP_FIX] += 1;
-                    continue;
+                    drops.no_fix += 1;
+                    return None;
                 }
             };
-            let Some(xyz) = output(&enu) else {
-                drops[DROP_OUTSIDE] += 1;
-                continue;
-            };
-            filler.push(xyz, &columns.fields(i, self.point_source_id), |e| {
-                columns.write_ring_range(i, e)
-            });
-        }
+            let xyz = output(&enu);
+            if xyz.is_none() {
+                drops.outside_trajectory += 1;
+            }
+            xyz
+        };
+        batch.pack_placed(PointFrame::World, packer, out, self.point_source_id, place);
     }
 }
 
@@ -625,7 +600,7 @@ impl LidarSetup {
             offset: frame.las_offset()?,
             time: LasTime::AdjustedStandardGps,
             wkt: Some(frame.wkt()),
-            extra: ExtraLayout::RingRange.dimensions(),
+            extra: PointBatch::extra_dimensions(PointFrame::World),
             system_identifier: model.name().to_owned(),
             ..CloudOptions::default()
         };
@@ -699,7 +674,7 @@ pub fn convert(
         track: Arc::clone(&track),
         chain: setup.chain,
     };
-    let result = pipeline::run(
+    let result = velodyne::run(
         lidar,
         options.input,
         &setup.decoder,
@@ -717,9 +692,9 @@ pub fn convert(
     Ok(ConvertSummary {
         model,
         counts: result.counts,
-        no_pose_outside: result.stage_drops[DROP_OUTSIDE],
-        no_pose_gap: result.stage_drops[DROP_GAP],
-        no_pose_fix: result.stage_drops[DROP_FIX],
+        no_pose_outside: result.stage_drops.outside_trajectory,
+        no_pose_gap: result.stage_drops.gap,
+        no_pose_fix: result.stage_drops.no_fix,
         bad_packets: result.bad_packets,
         hour_source,
         hour_start_unix,

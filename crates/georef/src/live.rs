@@ -41,15 +41,15 @@ use vlp16::packet::{DATA_PACKET_SIZE, DataPacket, POSITION_PACKET_SIZE};
 
 use crate::capture_scan::CaptureScanner;
 use crate::convert::{
-    ConvertOptions, ConvertSummary, DROP_FIX, DROP_GAP, DROP_OUTSIDE, GeorefStage, HourSource,
-    LidarSetup, POSE_SPAN_S, enu_origin, timed_navigation,
+    ConvertOptions, ConvertSummary, GeorefStage, HourSource, LidarSetup, POSE_SPAN_S, enu_origin,
+    timed_navigation,
 };
 use crate::error::{Error, Result};
 use crate::geodesy::Geodetic;
 use crate::navigation::SessionNavigation;
-use crate::pipeline::{DecodedPackets, PacketClock, PacketPipeline, PacketTimer};
 use crate::rig::{ClockSource, Rig};
 use crate::trajectory::{PoseTrack, TrackConfig};
+use crate::velodyne::{DecodedPackets, PacketClock, PacketPipeline, PacketTimer};
 use crate::velodyne_input::{Container, InputCounts, InputWalk, PayloadKind, VelodynePayload};
 
 /// Longest time from a data packet's timestamp to its last firing, seconds
@@ -611,9 +611,9 @@ impl LiveGeoreferencer {
             convert: ConvertSummary {
                 model: decisions.model,
                 counts: result.counts,
-                no_pose_outside: result.stage_drops[DROP_OUTSIDE],
-                no_pose_gap: result.stage_drops[DROP_GAP],
-                no_pose_fix: result.stage_drops[DROP_FIX],
+                no_pose_outside: result.stage_drops.outside_trajectory,
+                no_pose_gap: result.stage_drops.gap,
+                no_pose_fix: result.stage_drops.no_fix,
                 bad_packets: result.bad_packets,
                 hour_source: decisions.hour_source,
                 hour_start_unix: decisions.hour_start_unix,

@@ -8,7 +8,8 @@ use vlp16::{Calibration, DecodeCounts, Decoder, DecoderConfig, Model};
 use crate::capture_scan::CaptureScan;
 use crate::error::{Error, Result};
 use crate::las_output::{AZIMUTH, CloudOptions, CloudSummary, LasTime, RANGE, RING};
-use crate::pipeline::{self, SensorFrame};
+use crate::pipeline::SensorFrame;
+use crate::velodyne;
 use crate::velodyne_input::InputOptions;
 
 /// How a capture is decoded.
@@ -123,11 +124,11 @@ pub fn decode_to_cloud(
         ..CloudOptions::default()
     };
 
-    let result = pipeline::run(
+    let result = velodyne::run(
         bytes,
         options.input,
         &decoder,
-        pipeline::PacketClock::Hour(first_hour_s),
+        velodyne::PacketClock::Hour(first_hour_s),
         SensorFrame,
         cloud_options,
         output,
