@@ -13,7 +13,7 @@ use std::path::PathBuf;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use georef::capture_scan::scan_capture;
-use georef::convert::{ConvertOptions, convert};
+use georef::convert::{ConvertJob, LidarInput, VelodyneConvertOptions};
 use georef::rig::Rig;
 
 const SCENE: &str = include_str!("../../tests/fixtures/scenes/rover_figure8.toml");
@@ -53,24 +53,21 @@ fn bench_drive(
     let session = std::fs::read(work.path().join("session.mcap")).expect("session.mcap");
     let rig = Rig::load(work.path().join("rig.toml")).expect("rig.toml");
     let navigation = georef::navigation::read_session(&session).expect("navigation");
-    let options = ConvertOptions::default();
+    let options = VelodyneConvertOptions::default();
     let scan = scan_capture(&session, options.input).expect("scan");
     let out = output_dir();
     // Points per run, from a first run.
     let probe: PathBuf = out.path().join("probe.las");
-    let points = convert(
-        &session,
-        &scan,
-        &navigation,
-        &rig,
-        &options,
-        &probe,
-        None,
-        &|_| {},
-    )
-    .expect("convert")
-    .cloud
-    .points;
+    let lidar = LidarInput::Velodyne {
+        bytes: &session,
+        scan: &scan,
+        options: options.clone(),
+    };
+    let points = ConvertJob::new(lidar, &navigation, &rig, &probe)
+        .run()
+        .expect("convert")
+        .cloud
+        .points;
     std::fs::remove_file(&probe).expect("the probe output");
     group.throughput(Throughput::Elements(points));
     for ext in ["las", "laz"] {
@@ -85,17 +82,14 @@ fn bench_drive(
                     let scan = scan_capture(&session, options.input).expect("scan");
                     (scan, navigation.join().expect("the navigation thread"))
                 });
-                convert(
-                    &session,
-                    &scan,
-                    &navigation,
-                    &rig,
-                    &options,
-                    &path,
-                    None,
-                    &|_| {},
-                )
-                .expect("convert")
+                let lidar = LidarInput::Velodyne {
+                    bytes: &session,
+                    scan: &scan,
+                    options: options.clone(),
+                };
+                ConvertJob::new(lidar, &navigation, &rig, &path)
+                    .run()
+                    .expect("convert")
             })
         });
     }

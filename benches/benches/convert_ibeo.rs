@@ -6,7 +6,8 @@
 //!
 //! Run: `cargo bench -p lidar-georef-benches --bench convert_ibeo`
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use georef::ibeo_convert::{IbeoConvertOptions, convert_ibeo};
+use georef::convert::{ConvertJob, LidarInput};
+use georef::ibeo_convert::IbeoConvertOptions;
 use georef::ibeo_input::IbeoContainer;
 use georef::rig::Rig;
 
@@ -34,17 +35,14 @@ fn bench_convert_ibeo(c: &mut Criterion) {
     let path = out.path().join("lux.las");
     let options = IbeoConvertOptions::default();
     let run = |bytes: &[u8], container| {
-        convert_ibeo(
+        let lidar = LidarInput::Ibeo {
             bytes,
             container,
-            &navigation,
-            &rig,
-            &options,
-            &path,
-            None,
-            &|_| {},
-        )
-        .expect("convert")
+            options,
+        };
+        ConvertJob::new(lidar, &navigation, &rig, &path)
+            .run()
+            .expect("convert")
     };
     let points = run(&idc, IbeoContainer::Idc).cloud.points;
     let mut group = c.benchmark_group("convert_ibeo");

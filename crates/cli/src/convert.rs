@@ -6,11 +6,11 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::{Args, ValueEnum};
 use georef::capture_scan::{CaptureScan, scan_capture_with_progress};
-use georef::convert::{ConvertOptions, ConvertSummary, HourSource, convert};
+use georef::convert::{ConvertJob, ConvertSummary, HourSource, LidarInput, VelodyneConvertOptions};
 use georef::navigation::{Navigation, read_log, read_session_with_progress};
 use georef::rig::{GnssFormat, ImuFormat, Rig};
 use georef::trajectory::{OrientationInterp, PositionInterp};
-use georef::velodyne_input::InputOptions;
+use georef::velodyne_input::VelodyneInputOptions;
 use sensors::detect::Format;
 use serde_json::json;
 use vlp16::Calibration;
@@ -202,7 +202,7 @@ fn scan_lidar(
     args: &ConvertArgs,
     rig: &Rig,
     input: &InputBytes,
-    input_options: InputOptions,
+    input_options: VelodyneInputOptions,
     lidar_path: &Path,
 ) -> Result<LidarScan> {
     let bytes = input.bytes();
@@ -242,7 +242,7 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         (None, None) => bail!("give --session, or --lidar with --imu and --gnss"),
     };
     let input = InputBytes::open(&lidar_path);
-    let input_options = InputOptions {
+    let input_options = VelodyneInputOptions {
         data_port: args.data_port,
         position_port: args.position_port,
     };
@@ -304,7 +304,7 @@ pub fn run(args: ConvertArgs) -> Result<()> {
             lidar_path.display()
         );
     }
-    let options = ConvertOptions {
+    let options = VelodyneConvertOptions {
         input: input_options,
         orientation: match args.interp {
             InterpArg::Slerp => OrientationInterp::Slerp,
@@ -334,16 +334,15 @@ pub fn run(args: ConvertArgs) -> Result<()> {
         &input,
         started,
         |output, progress| {
-            convert(
+            let lidar = LidarInput::Velodyne {
                 bytes,
-                &scan,
-                &navigation,
-                &rig,
-                &options,
-                output,
-                args.trajectory_out.as_deref(),
-                progress,
-            )
+                scan: &scan,
+                options,
+            };
+            ConvertJob::new(lidar, &navigation, &rig, output)
+                .trajectory_out(args.trajectory_out.as_deref())
+                .progress(progress)
+                .run()
         },
         |summary, elapsed| summary_json(&args, &lidar_path, &navigation, summary, elapsed),
         |summary, elapsed| print_summary(&args, summary, &navigation, elapsed),
@@ -445,32 +444,35 @@ fn summary_json(
     s: &ConvertSummary,
     elapsed: f64,
 ) -> serde_json::Value {
+    let Some(v) = s.velodyne() else {
+        return json!({});
+    };
     json!({
         "lidar": lidar,
         "output": args.output,
-        "model": s.model.name(),
+        "model": v.model.name(),
         "crs": s.crs,
         "origin_llh": [s.origin.lat_deg, s.origin.lon_deg, s.origin.height_m],
-        "packets": s.counts.packets,
-        "points_in": s.counts.points,
+        "packets": v.counts.packets,
+        "points_in": v.counts.points,
         "points_out": s.cloud.points,
         "dropped": {
-            "zero_distance": s.counts.zero_distance,
-            "range": s.counts.out_of_range,
-            "no_pose_outside_trajectory": s.no_pose_outside,
-            "no_pose_gap": s.no_pose_gap,
-            "no_pose_fix": s.no_pose_fix,
-            "bad_packets": s.bad_packets,
+            "zero_distance": v.counts.zero_distance,
+            "range": v.counts.out_of_range,
+            "no_pose_outside_trajectory": s.no_pose.outside_trajectory,
+            "no_pose_gap": s.no_pose.gap,
+            "no_pose_fix": s.no_pose.no_fix,
+            "bad_packets": v.bad_packets,
         },
         "time": {
-            "lidar_hour_from": match s.hour_source {
+            "lidar_hour_from": match v.hour_source {
                 HourSource::Gprmc => "gprmc",
                 HourSource::Trajectory => "trajectory",
                 HourSource::HostClock => "host-clock",
                 HourSource::ReceiveTime => "receive-time",
             },
             "host_clock_sync": s.clocks.iter().map(crate::sync::clock_json).collect::<Vec<_>>(),
-            "lidar_hour_start_unix_s": s.hour_start_unix,
+            "lidar_hour_start_unix_s": v.hour_start_unix,
             "leap_seconds": s.leap_seconds,
             "points_gps_s": s.time_span_s.map(|(a, b)| json!([a, b])),
             "trajectory_gps_s": [s.trajectory_span_s.0, s.trajectory_span_s.1],
@@ -478,26 +480,29 @@ fn summary_json(
         "navigation": crate::convert::navigation_json(nav, &s.track),
         "trajectory_rows": s.trajectory_rows,
         "bounds": {"min": s.cloud.min, "max": s.cloud.max},
-        "container_error": s.container_error,
+        "container_error": v.container_error,
         "elapsed_s": elapsed,
         "points_per_s": s.cloud.points as f64 / elapsed.max(1e-9),
     })
 }
 
 fn print_summary(args: &ConvertArgs, s: &ConvertSummary, nav: &Navigation, elapsed: f64) {
+    let Some(v) = s.velodyne() else {
+        return;
+    };
     println!("georeferenced → {} ({})", args.output.display(), s.crs);
-    println!("  model          {}", s.model);
+    println!("  model          {}", v.model);
     println!(
         "  points         {} in, {} out",
-        s.counts.points, s.cloud.points
+        v.counts.points, s.cloud.points
     );
     println!(
         "  dropped        {} outside the trajectory, {} across gaps, {} without the required fix, {} out of range, {} zero distance",
-        s.no_pose_outside,
-        s.no_pose_gap,
-        s.no_pose_fix,
-        s.counts.out_of_range,
-        s.counts.zero_distance
+        s.no_pose.outside_trajectory,
+        s.no_pose.gap,
+        s.no_pose.no_fix,
+        v.counts.out_of_range,
+        v.counts.zero_distance
     );
     println!(
         "  trajectory     {} attitude samples, {} fixes ({:?}), GPS {:.3} – {:.3} s",
@@ -510,7 +515,7 @@ fn print_summary(args: &ConvertArgs, s: &ConvertSummary, nav: &Navigation, elaps
     if let Some((a, b)) = s.time_span_s {
         println!(
             "  lidar time     GPS {a:.6} – {b:.6} s (hour from {}, leap seconds {})",
-            match s.hour_source {
+            match v.hour_source {
                 HourSource::Gprmc => "$GPRMC",
                 HourSource::Trajectory => "the trajectory",
                 HourSource::HostClock => "the host clock",

@@ -5,7 +5,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Result, bail};
-use georef::ibeo_convert::{IbeoConvertOptions, IbeoConvertSummary, IbeoTimeSource, convert_ibeo};
+use georef::convert::{ConvertJob, ConvertSummary, LidarInput};
+use georef::ibeo_convert::{IbeoConvertOptions, IbeoTimeSource};
 use georef::ibeo_input::{IbeoContainer, IbeoInputOptions, detect_ibeo};
 use georef::navigation::Navigation;
 use georef::rig::Rig;
@@ -83,16 +84,15 @@ pub fn run(
         input,
         started,
         |output, progress| {
-            convert_ibeo(
+            let lidar = LidarInput::Ibeo {
                 bytes,
                 container,
-                navigation,
-                rig,
-                &options,
-                output,
-                args.trajectory_out.as_deref(),
-                progress,
-            )
+                options,
+            };
+            ConvertJob::new(lidar, navigation, rig, output)
+                .trajectory_out(args.trajectory_out.as_deref())
+                .progress(progress)
+                .run()
         },
         |summary, elapsed| summary_json(args, lidar_path, navigation, summary, elapsed),
         |summary, elapsed| print_summary(args, summary, navigation, elapsed),
@@ -111,33 +111,36 @@ fn summary_json(
     args: &ConvertArgs,
     lidar: &Path,
     nav: &Navigation,
-    s: &IbeoConvertSummary,
+    s: &ConvertSummary,
     elapsed: f64,
 ) -> serde_json::Value {
+    let Some(i) = s.ibeo() else {
+        return json!({});
+    };
     json!({
         "lidar": lidar,
         "output": args.output,
         "model": "LUX4",
-        "container": s.container.name(),
+        "container": i.container.name(),
         "crs": s.crs,
         "origin_llh": [s.origin.lat_deg, s.origin.lon_deg, s.origin.height_m],
-        "scans": s.scans,
-        "points_in": s.points.points + s.points.zero_distance + s.points.out_of_range,
+        "scans": i.scans,
+        "points_in": i.points.points + i.points.zero_distance + i.points.out_of_range,
         "points_out": s.cloud.points,
         "dropped": {
-            "zero_distance": s.points.zero_distance,
-            "range": s.points.out_of_range,
-            "no_pose_outside_trajectory": s.no_pose_outside,
-            "no_pose_gap": s.no_pose_gap,
-            "no_pose_fix": s.no_pose_fix,
-            "bad_messages": s.bad_messages,
-            "scans_without_host_time": s.scans_without_host_time,
+            "zero_distance": i.points.zero_distance,
+            "range": i.points.out_of_range,
+            "no_pose_outside_trajectory": s.no_pose.outside_trajectory,
+            "no_pose_gap": s.no_pose.gap,
+            "no_pose_fix": s.no_pose.no_fix,
+            "bad_messages": i.bad_messages,
+            "scans_without_host_time": i.scans_without_host_time,
         },
-        "first_bad_message": s.first_bad_message.as_ref().map(|b| format!("{}: {}", b.place, b.reason)),
-        "framing": crate::info::ibeo_framing_json(&s.input),
-        "tcp": crate::info::ibeo_tcp_json(&s.input),
+        "first_bad_message": i.first_bad_message.as_ref().map(|b| format!("{}: {}", b.place, b.reason)),
+        "framing": crate::info::ibeo_framing_json(&i.input),
+        "tcp": crate::info::ibeo_tcp_json(&i.input),
         "time": {
-            "lidar_time_from": time_source_name(s.time_source),
+            "lidar_time_from": time_source_name(i.time_source),
             "host_clock_sync": s.clocks.iter().map(crate::sync::clock_json).collect::<Vec<_>>(),
             "leap_seconds": s.leap_seconds,
             "points_gps_s": s.time_span_s.map(|(a, b)| json!([a, b])),
@@ -146,29 +149,32 @@ fn summary_json(
         "navigation": crate::convert::navigation_json(nav, &s.track),
         "trajectory_rows": s.trajectory_rows,
         "bounds": {"min": s.cloud.min, "max": s.cloud.max},
-        "container_error": s.input.container_error,
+        "container_error": i.input.container_error,
         "elapsed_s": elapsed,
         "points_per_s": s.cloud.points as f64 / elapsed.max(1e-9),
     })
 }
 
-fn print_summary(args: &ConvertArgs, s: &IbeoConvertSummary, nav: &Navigation, elapsed: f64) {
+fn print_summary(args: &ConvertArgs, s: &ConvertSummary, nav: &Navigation, elapsed: f64) {
+    let Some(i) = s.ibeo() else {
+        return;
+    };
     println!("georeferenced → {} ({})", args.output.display(), s.crs);
-    println!("  model          Ibeo LUX4 ({})", s.container.name());
+    println!("  model          Ibeo LUX4 ({})", i.container.name());
     println!(
         "  points         {} in ({} scans), {} out",
-        s.points.points, s.scans, s.cloud.points
+        i.points.points, i.scans, s.cloud.points
     );
     println!(
         "  dropped        {} outside the trajectory, {} across gaps, {} without the required fix, {} out of range, {} zero distance, {} bad messages",
-        s.no_pose_outside,
-        s.no_pose_gap,
-        s.no_pose_fix,
-        s.points.out_of_range,
-        s.points.zero_distance,
-        s.bad_messages
+        s.no_pose.outside_trajectory,
+        s.no_pose.gap,
+        s.no_pose.no_fix,
+        i.points.out_of_range,
+        i.points.zero_distance,
+        i.bad_messages
     );
-    if let Some(b) = &s.first_bad_message {
+    if let Some(b) = &i.first_bad_message {
         println!("  first bad      {}: {}", b.place, b.reason);
     }
     println!(
@@ -182,7 +188,7 @@ fn print_summary(args: &ConvertArgs, s: &IbeoConvertSummary, nav: &Navigation, e
     if let Some((a, b)) = s.time_span_s {
         println!(
             "  lidar time     GPS {a:.6} – {b:.6} s (from the {}, leap seconds {})",
-            match s.time_source {
+            match i.time_source {
                 IbeoTimeSource::SensorClock => "sensor's NTP clock",
                 IbeoTimeSource::HostClock => "host clock",
                 IbeoTimeSource::ReceiveTime => "receive times",
@@ -196,7 +202,7 @@ fn print_summary(args: &ConvertArgs, s: &IbeoConvertSummary, nav: &Navigation, e
     if let Some(rows) = s.trajectory_rows {
         println!("  trajectory csv {rows} rows");
     }
-    if let Some(e) = &s.input.container_error {
+    if let Some(e) = &i.input.container_error {
         println!("  warning        {e}");
     }
     println!(

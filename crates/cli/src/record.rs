@@ -223,6 +223,7 @@ impl LiveGeoref {
         match result {
             Ok(s) => {
                 let c = &s.convert;
+                let v = c.velodyne();
                 let warning = (!s.divergences.is_empty()).then(|| {
                     format!(
                         "the live cloud {} may differ from convert on the session: {}",
@@ -233,19 +234,19 @@ impl LiveGeoref {
                 (
                     json!({
                         "output": self.output,
-                        "points_in": c.counts.points,
+                        "points_in": v.map(|v| v.counts.points),
                         "points_out": c.cloud.points,
-                        "packets": c.counts.packets,
+                        "packets": v.map(|v| v.counts.packets),
                         "dropped": {
-                            "zero_distance": c.counts.zero_distance,
-                            "range": c.counts.out_of_range,
-                            "no_pose_outside_trajectory": c.no_pose_outside,
-                            "no_pose_gap": c.no_pose_gap,
-                            "no_pose_fix": c.no_pose_fix,
-                            "bad_packets": c.bad_packets,
+                            "zero_distance": v.map(|v| v.counts.zero_distance),
+                            "range": v.map(|v| v.counts.out_of_range),
+                            "no_pose_outside_trajectory": c.no_pose.outside_trajectory,
+                            "no_pose_gap": c.no_pose.gap,
+                            "no_pose_fix": c.no_pose.no_fix,
+                            "bad_packets": v.map(|v| v.bad_packets),
                         },
                         "crs": c.crs,
-                        "lidar_hour_start_unix_s": c.hour_start_unix,
+                        "lidar_hour_start_unix_s": v.map(|v| v.hour_start_unix),
                         "trajectory_gps_s": [c.trajectory_span_s.0, c.trajectory_span_s.1],
                         "equals_convert": s.divergences.is_empty(),
                         "divergences": s.divergences,

@@ -10,7 +10,8 @@ use vlp16::packet::{DataPacket, PositionPacket, PpsStatus};
 
 use crate::error::Result;
 use crate::velodyne_input::{
-    Container, InputCounts, InputOptions, InputWalk, PayloadKind, VelodynePayload, for_each_payload,
+    Container, InputCounts, InputWalk, PayloadKind, VelodyneInputOptions, VelodynePayload,
+    for_each_payload,
 };
 
 /// Data packets used to decide the model.
@@ -135,7 +136,7 @@ pub fn nmea_time(sentence: &[u8]) -> NmeaTime {
 }
 
 /// Scans a capture's bytes.
-pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> {
+pub fn scan_capture(bytes: &[u8], options: VelodyneInputOptions) -> Result<CaptureScan> {
     scan_capture_with_progress(bytes, options, &|_| {})
 }
 
@@ -143,7 +144,7 @@ pub fn scan_capture(bytes: &[u8], options: InputOptions) -> Result<CaptureScan> 
 /// few thousand records (so a caller can show a bar or release pages).
 pub fn scan_capture_with_progress(
     bytes: &[u8],
-    options: InputOptions,
+    options: VelodyneInputOptions,
     progress: &dyn Fn(u64),
 ) -> Result<CaptureScan> {
     let mut scanner = CaptureScanner::new();

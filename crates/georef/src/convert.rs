@@ -27,6 +27,8 @@ use crate::capture_scan::CaptureScan;
 use crate::clock_sync::SyncConfig;
 use crate::error::{Error, Result};
 use crate::geodesy::{Geodetic, LocalTangentPlane, UtmZone, ZoneRule};
+use crate::ibeo_convert::{IbeoConvertCounts, IbeoConvertOptions};
+use crate::ibeo_input::IbeoContainer;
 use crate::las_output::{CloudOptions, CloudSummary, LasTime, PackedSlab, RecordPacker};
 use crate::navigation::Navigation;
 use crate::pipeline::{PointStage, PoseDrops};
@@ -41,14 +43,14 @@ use crate::trajectory::{
     TrackStats,
 };
 use crate::velodyne::{self, PacketClock};
-use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
+use crate::velodyne_input::{PayloadKind, VelodyneInputOptions, for_each_payload};
 use sensors::records::{AttitudeSample, PositionFix};
 
-/// How `convert` runs, beyond the rig file.
+/// How `convert` of Velodyne packets runs, beyond the rig file.
 #[derive(Debug, Clone, Default)]
-pub struct ConvertOptions {
+pub struct VelodyneConvertOptions {
     /// Where the Velodyne streams are in the capture.
-    pub input: InputOptions,
+    pub input: VelodyneInputOptions,
     /// Orientation interpolation (SLERP; the seed's linear blend for comparison).
     pub orientation: OrientationInterp,
     /// Position interpolation.
@@ -62,6 +64,10 @@ pub struct ConvertOptions {
     /// Which time each point carries (its firing's; per packet for comparison).
     pub firing_time: FiringTime,
 }
+
+/// The former name of [`VelodyneConvertOptions`], kept for the call sites
+/// of the accuracy study while it moves out of the CLI.
+pub type ConvertOptions = VelodyneConvertOptions;
 
 /// Where the LiDAR's hour came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -77,7 +83,7 @@ pub enum HourSource {
 }
 
 /// The host receive time of the first data packet, UNIX seconds.
-fn first_host_time_s(lidar: &[u8], input: InputOptions) -> Result<f64> {
+fn first_host_time_s(lidar: &[u8], input: VelodyneInputOptions) -> Result<f64> {
     let mut first = None;
     for_each_payload(lidar, input, |p| {
         if p.kind == PayloadKind::Data && first.is_none() {
@@ -90,25 +96,39 @@ fn first_host_time_s(lidar: &[u8], input: InputOptions) -> Result<f64> {
     })
 }
 
-/// What `convert` did.
+/// What `convert` did with Velodyne packets, beyond what every sensor reports.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ConvertSummary {
+pub struct VelodyneConvertCounts {
     /// The model decoded.
     pub model: Model,
     /// Decoder counts.
     pub counts: DecodeCounts,
-    /// Points without a pose: outside the trajectory.
-    pub no_pose_outside: u64,
-    /// Points without a pose: across a gap longer than `max_gap_s`.
-    pub no_pose_gap: u64,
-    /// Points without a pose: no fix of the required quality.
-    pub no_pose_fix: u64,
     /// Data packets skipped as corrupt.
     pub bad_packets: u64,
     /// Where the LiDAR's hour came from.
     pub hour_source: HourSource,
     /// UTC start of the first packet's hour, UNIX seconds.
     pub hour_start_unix: f64,
+    /// Damage at the end of the capture, if any.
+    pub container_error: Option<String>,
+}
+
+/// What `convert` did with one sensor's input, by sensor.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SensorCounts {
+    /// Velodyne packets.
+    Velodyne(VelodyneConvertCounts),
+    /// Ibeo LUX scans.
+    Ibeo(IbeoConvertCounts),
+}
+
+/// What `convert` did, whatever the sensor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConvertSummary {
+    /// The sensor's own counts.
+    pub sensor: SensorCounts,
+    /// Points without a pose, by reason.
+    pub no_pose: PoseDrops,
     /// GPS − UTC applied to the LiDAR, seconds.
     pub leap_seconds: i32,
     /// First and last point time, GPS seconds.
@@ -119,16 +139,143 @@ pub struct ConvertSummary {
     pub track: TrackStats,
     /// The ENU origin.
     pub origin: Geodetic,
-    /// The output CRS: `enu`, `utm 33N` (EPSG:32633), `ecef`.
+    /// The output CRS: `enu`, `utm 33N (EPSG:32633)`, `ecef (EPSG:4978)`.
     pub crs: String,
     /// The cloud written.
     pub cloud: CloudSummary,
     /// Trajectory rows written, when asked.
     pub trajectory_rows: Option<usize>,
-    /// Damage at the end of the capture, if any.
-    pub container_error: Option<String>,
-    /// The streams synchronised to the host clock (`host` mode), if any.
+    /// The streams synchronised to the host clock (`host` mode), LiDAR first.
     pub clocks: Vec<StreamClock>,
+}
+
+impl ConvertSummary {
+    /// The Velodyne counts, if the input was Velodyne packets.
+    pub fn velodyne(&self) -> Option<&VelodyneConvertCounts> {
+        match &self.sensor {
+            SensorCounts::Velodyne(v) => Some(v),
+            SensorCounts::Ibeo(_) => None,
+        }
+    }
+
+    /// The Ibeo counts, if the input was Ibeo scans.
+    pub fn ibeo(&self) -> Option<&IbeoConvertCounts> {
+        match &self.sensor {
+            SensorCounts::Ibeo(i) => Some(i),
+            SensorCounts::Velodyne(_) => None,
+        }
+    }
+}
+
+/// The LiDAR input of a `convert` job, by sensor.
+#[derive(Debug, Clone)]
+pub enum LidarInput<'a> {
+    /// Velodyne packets: a whole capture (pcap, pcapng, MCAP, ROS 2 bag)
+    /// and its [`crate::capture_scan::scan_capture`].
+    Velodyne {
+        /// The capture's bytes.
+        bytes: &'a [u8],
+        /// What the capture holds (model, hour, span).
+        scan: &'a CaptureScan,
+        /// How the packets are read and decoded.
+        options: VelodyneConvertOptions,
+    },
+    /// Ibeo LUX scans: an `.idc` file, a pcap/pcapng of its TCP stream or
+    /// an MCAP session's `/lidar/ibeo` channel.
+    Ibeo {
+        /// The input's bytes.
+        bytes: &'a [u8],
+        /// Which container they are.
+        container: IbeoContainer,
+        /// How the scans are read and made points.
+        options: IbeoConvertOptions,
+    },
+}
+
+/// A `convert` job: a LiDAR input, the navigation, the rig and the output,
+/// built step by step and run by [`ConvertJob::run`] (or [`convert`]).
+///
+/// ```no_run
+/// # fn main() -> georef::Result<()> {
+/// use georef::convert::{ConvertJob, LidarInput, VelodyneConvertOptions};
+/// # let (bytes, rig, navigation): (Vec<u8>, georef::rig::Rig, georef::navigation::Navigation) = todo!();
+/// let scan = georef::capture_scan::scan_capture(&bytes, Default::default())?;
+/// let lidar = LidarInput::Velodyne { bytes: &bytes, scan: &scan, options: VelodyneConvertOptions::default() };
+/// let summary = ConvertJob::new(lidar, &navigation, &rig, "cloud.laz".as_ref())
+///     .trajectory_out(Some("trajectory.csv".as_ref()))
+///     .run()?;
+/// println!("{} points", summary.cloud.points);
+/// # Ok(()) }
+/// ```
+pub struct ConvertJob<'a> {
+    lidar: LidarInput<'a>,
+    navigation: &'a Navigation,
+    rig: &'a Rig,
+    output: &'a Path,
+    trajectory_out: Option<&'a Path>,
+    progress: &'a (dyn Fn(u64) + Sync),
+}
+
+impl<'a> ConvertJob<'a> {
+    /// Georeferences `lidar` with `navigation` as `rig` says into the
+    /// cloud `output` (`.las` or `.laz`); no trajectory CSV, no progress.
+    pub fn new(
+        lidar: LidarInput<'a>,
+        navigation: &'a Navigation,
+        rig: &'a Rig,
+        output: &'a Path,
+    ) -> ConvertJob<'a> {
+        ConvertJob {
+            lidar,
+            navigation,
+            rig,
+            output,
+            trajectory_out: None,
+            progress: &|_| {},
+        }
+    }
+
+    /// Also writes the trajectory CSV to `path` (when `Some`).
+    pub fn trajectory_out(mut self, path: Option<&'a Path>) -> ConvertJob<'a> {
+        self.trajectory_out = path;
+        self
+    }
+
+    /// Tells `progress` the byte offset of the LiDAR input reached, now and then.
+    pub fn progress(mut self, progress: &'a (dyn Fn(u64) + Sync)) -> ConvertJob<'a> {
+        self.progress = progress;
+        self
+    }
+
+    /// Runs the job.
+    pub fn run(self) -> Result<ConvertSummary> {
+        convert(self)
+    }
+
+    /// The navigation streams.
+    pub fn navigation(&self) -> &'a Navigation {
+        self.navigation
+    }
+
+    /// The rig.
+    pub fn rig(&self) -> &'a Rig {
+        self.rig
+    }
+
+    /// The cloud to write.
+    pub fn output(&self) -> &'a Path {
+        self.output
+    }
+
+    /// The trajectory CSV to write, if any.
+    pub fn trajectory_path(&self) -> Option<&'a Path> {
+        self.trajectory_out
+    }
+
+    /// The progress callback (byte offset of the LiDAR input reached).
+    pub fn progress_fn(&self) -> &'a (dyn Fn(u64) + Sync) {
+        self.progress
+    }
 }
 
 /// The output coordinate frame of the points.
@@ -497,7 +644,11 @@ pub fn timed_navigation(rig: &Rig, navigation: &Navigation) -> Result<TimedNavig
 
 /// The trajectory's configuration: the rig's, around `origin`, with the
 /// position interpolation of `options`.
-pub fn track_config(rig: &Rig, options: &ConvertOptions, origin: Geodetic) -> Result<TrackConfig> {
+pub fn track_config(
+    rig: &Rig,
+    options: &VelodyneConvertOptions,
+    origin: Geodetic,
+) -> Result<TrackConfig> {
     let mut config = TrackConfig::from_rig(rig, origin)?;
     config.position_interp = options.position;
     Ok(config)
@@ -580,7 +731,7 @@ impl LidarSetup {
     /// The setup `convert` uses.
     pub fn new(
         rig: &Rig,
-        options: &ConvertOptions,
+        options: &VelodyneConvertOptions,
         model: Model,
         origin: Geodetic,
     ) -> Result<LidarSetup> {
@@ -618,19 +769,32 @@ impl LidarSetup {
     }
 }
 
-/// Runs `convert`: georeferences the capture `lidar` with the navigation
-/// streams into `output`, and writes the trajectory CSV when asked.
-#[allow(clippy::too_many_arguments)]
-pub fn convert(
+/// Runs a `convert` job: georeferences its LiDAR input with the navigation
+/// streams into its output, and writes the trajectory CSV when asked.
+pub fn convert(job: ConvertJob<'_>) -> Result<ConvertSummary> {
+    match &job.lidar {
+        LidarInput::Velodyne {
+            bytes,
+            scan,
+            options,
+        } => convert_velodyne(bytes, scan, options, &job),
+        LidarInput::Ibeo {
+            bytes,
+            container,
+            options,
+        } => crate::ibeo_convert::convert_ibeo(bytes, *container, options, &job),
+    }
+}
+
+/// `convert` of Velodyne packets (`lidar`, a whole capture).
+fn convert_velodyne(
     lidar: &[u8],
     scan: &CaptureScan,
-    navigation: &Navigation,
-    rig: &Rig,
-    options: &ConvertOptions,
-    output: &Path,
-    trajectory_out: Option<&Path>,
-    progress: &(dyn Fn(u64) + Sync),
+    options: &VelodyneConvertOptions,
+    job: &ConvertJob<'_>,
 ) -> Result<ConvertSummary> {
+    let (navigation, rig, output) = (job.navigation(), job.rig(), job.output());
+    let (trajectory_out, progress) = (job.trajectory_path(), job.progress_fn());
     let leap = rig.time.leap_seconds;
     let TimedNavigation {
         attitudes,
@@ -690,14 +854,15 @@ pub fn convert(
         None => None,
     };
     Ok(ConvertSummary {
-        model,
-        counts: result.counts,
-        no_pose_outside: result.stage_drops.outside_trajectory,
-        no_pose_gap: result.stage_drops.gap,
-        no_pose_fix: result.stage_drops.no_fix,
-        bad_packets: result.bad_packets,
-        hour_source,
-        hour_start_unix,
+        sensor: SensorCounts::Velodyne(VelodyneConvertCounts {
+            model,
+            counts: result.counts,
+            bad_packets: result.bad_packets,
+            hour_source,
+            hour_start_unix,
+            container_error: result.container_error,
+        }),
+        no_pose: result.stage_drops,
         leap_seconds: leap,
         time_span_s: result.time_span_s,
         trajectory_span_s: (track.start_s(), track.end_s()),
@@ -706,7 +871,6 @@ pub fn convert(
         crs: frame.name(),
         cloud: result.cloud,
         trajectory_rows,
-        container_error: result.container_error,
         clocks,
     })
 }

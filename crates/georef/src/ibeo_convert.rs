@@ -28,24 +28,24 @@
 //! angle (degrees, positive to the left), classification from the point
 //! flags as `decode` writes it ([`crate::ibeo_cloud`]).
 
-use std::path::Path;
-
 use ibeo::{LuxPointBatch, PointConfig, PointCounts, data_type, scan_points};
 use nalgebra::Vector3;
 
 use crate::clock_sync::{SyncConfig, estimate};
-use crate::convert::{GeorefChain, GeorefStage, OutputFrame, enu_origin, write_trajectory_csv};
+use crate::convert::{
+    ConvertJob, ConvertSummary, GeorefChain, GeorefStage, OutputFrame, SensorCounts, enu_origin,
+    write_trajectory_csv,
+};
 use crate::error::{Error, Result};
-use crate::geodesy::{Geodetic, LocalTangentPlane};
+use crate::geodesy::LocalTangentPlane;
 use crate::ibeo::{ScanClock, ScanPipeline, TASK_SCANS};
 use crate::ibeo_cloud::BadMessage;
 use crate::ibeo_input::{IbeoContainer, IbeoInputCounts, IbeoInputOptions, for_each_message};
-use crate::las_output::{CloudOptions, CloudSummary, LasTime};
-use crate::navigation::Navigation;
+use crate::las_output::{CloudOptions, LasTime};
 use crate::points::{PointFrame, SensorPoints};
-use crate::rig::{ClockSource, Rig};
+use crate::rig::ClockSource;
 use crate::time_sync::StreamClock;
-use crate::trajectory::{OrientationInterp, PoseTrack, PositionInterp, TrackConfig, TrackStats};
+use crate::trajectory::{OrientationInterp, PoseTrack, PositionInterp, TrackConfig};
 
 /// How an Ibeo `convert` runs, beyond the rig file.
 #[derive(Debug, Clone, Copy, Default)]
@@ -71,12 +71,12 @@ pub enum IbeoTimeSource {
     ReceiveTime,
 }
 
-/// What an Ibeo `convert` did.
+/// What `convert` did with Ibeo scans, beyond what every sensor reports.
 #[derive(Debug, Clone, PartialEq)]
-pub struct IbeoConvertSummary {
+pub struct IbeoConvertCounts {
     /// The container read.
     pub container: IbeoContainer,
-    /// Framing and container counts.
+    /// Framing and container counts (and damage at the end, if any).
     pub input: IbeoInputCounts,
     /// Scans decoded.
     pub scans: u64,
@@ -88,32 +88,8 @@ pub struct IbeoConvertSummary {
     pub first_bad_message: Option<BadMessage>,
     /// Scans skipped in `host` mode: no host receive time to map them with.
     pub scans_without_host_time: u64,
-    /// Points without a pose: outside the trajectory.
-    pub no_pose_outside: u64,
-    /// Points without a pose: across a gap longer than `max_gap_s`.
-    pub no_pose_gap: u64,
-    /// Points without a pose: no fix of the required quality.
-    pub no_pose_fix: u64,
     /// How the LiDAR times were made GPS times.
     pub time_source: IbeoTimeSource,
-    /// GPS − UTC applied, seconds.
-    pub leap_seconds: i32,
-    /// First and last point time, GPS seconds.
-    pub time_span_s: Option<(f64, f64)>,
-    /// Trajectory span, GPS seconds.
-    pub trajectory_span_s: (f64, f64),
-    /// What went into the trajectory.
-    pub track: TrackStats,
-    /// The ENU origin.
-    pub origin: Geodetic,
-    /// The output CRS name.
-    pub crs: String,
-    /// The cloud written.
-    pub cloud: CloudSummary,
-    /// Trajectory rows written, when asked.
-    pub trajectory_rows: Option<usize>,
-    /// The streams synchronised to the host clock (`host` mode), LiDAR first.
-    pub clocks: Vec<StreamClock>,
 }
 
 /// The LUX clock against the host: one pair per scan with a receive time,
@@ -160,20 +136,18 @@ pub fn ibeo_clock(
     })
 }
 
-/// Runs `convert` on an Ibeo input (`bytes`, of `container`): georeferences
-/// its scans with the navigation streams into `output`, and writes the
-/// trajectory CSV when asked. `progress` is told the byte offset reached.
-#[allow(clippy::too_many_arguments)]
-pub fn convert_ibeo(
+/// `convert` of an Ibeo input (`bytes`, of `container`): georeferences its
+/// scans with the job's navigation into its output, and writes the
+/// trajectory CSV when asked. The job's progress is told the byte offset
+/// reached.
+pub(crate) fn convert_ibeo(
     bytes: &[u8],
     container: IbeoContainer,
-    navigation: &Navigation,
-    rig: &Rig,
     options: &IbeoConvertOptions,
-    output: &Path,
-    trajectory_out: Option<&Path>,
-    progress: &(dyn Fn(u64) + Sync),
-) -> Result<IbeoConvertSummary> {
+    job: &ConvertJob<'_>,
+) -> Result<ConvertSummary> {
+    let (navigation, rig, output) = (job.navigation(), job.rig(), job.output());
+    let (trajectory_out, progress) = (job.trajectory_path(), job.progress_fn());
     let leap = rig.time.leap_seconds;
     let offset_s = rig.time.lidar_offset_s;
     let crate::convert::TimedNavigation {
@@ -322,18 +296,18 @@ pub fn convert_ibeo(
         Some(path) => Some(write_trajectory_csv(&track, &frame, path)?),
         None => None,
     };
-    Ok(IbeoConvertSummary {
-        container,
-        input,
-        scans,
-        points,
-        bad_messages,
-        first_bad_message: first_bad,
-        scans_without_host_time: without_host,
-        no_pose_outside: run.stage_drops.outside_trajectory,
-        no_pose_gap: run.stage_drops.gap,
-        no_pose_fix: run.stage_drops.no_fix,
-        time_source,
+    Ok(ConvertSummary {
+        sensor: SensorCounts::Ibeo(IbeoConvertCounts {
+            container,
+            input,
+            scans,
+            points,
+            bad_messages,
+            first_bad_message: first_bad,
+            scans_without_host_time: without_host,
+            time_source,
+        }),
+        no_pose: run.stage_drops,
         leap_seconds: leap,
         time_span_s: run.time_span_s,
         trajectory_span_s: (track.start_s(), track.end_s()),

@@ -41,8 +41,8 @@ use vlp16::packet::{DATA_PACKET_SIZE, DataPacket, POSITION_PACKET_SIZE};
 
 use crate::capture_scan::CaptureScanner;
 use crate::convert::{
-    ConvertOptions, ConvertSummary, GeorefStage, HourSource, LidarSetup, POSE_SPAN_S, enu_origin,
-    timed_navigation,
+    ConvertSummary, GeorefStage, HourSource, LidarSetup, POSE_SPAN_S, SensorCounts,
+    VelodyneConvertCounts, VelodyneConvertOptions, enu_origin, timed_navigation,
 };
 use crate::error::{Error, Result};
 use crate::geodesy::Geodetic;
@@ -61,7 +61,7 @@ const PACKET_SPAN_S: f64 = 2e-3;
 #[derive(Debug, Clone)]
 pub struct LiveOptions {
     /// The `convert` options (interpolation, firing model, calibration).
-    pub convert: ConvertOptions,
+    pub convert: VelodyneConvertOptions,
     /// Received data (host receive time, seconds) between two rebuilds of
     /// the trajectory while packets wait for it.
     pub rebuild_interval_s: f64,
@@ -75,7 +75,7 @@ pub struct LiveOptions {
 impl Default for LiveOptions {
     fn default() -> Self {
         LiveOptions {
-            convert: ConvertOptions::default(),
+            convert: VelodyneConvertOptions::default(),
             rebuild_interval_s: 0.5,
             max_held_packets: 65_536,
         }
@@ -609,14 +609,15 @@ impl LiveGeoreferencer {
         let progress = self.progress();
         Ok(LiveSummary {
             convert: ConvertSummary {
-                model: decisions.model,
-                counts: result.counts,
-                no_pose_outside: result.stage_drops.outside_trajectory,
-                no_pose_gap: result.stage_drops.gap,
-                no_pose_fix: result.stage_drops.no_fix,
-                bad_packets: result.bad_packets,
-                hour_source: decisions.hour_source,
-                hour_start_unix: decisions.hour_start_unix,
+                sensor: SensorCounts::Velodyne(VelodyneConvertCounts {
+                    model: decisions.model,
+                    counts: result.counts,
+                    bad_packets: result.bad_packets,
+                    hour_source: decisions.hour_source,
+                    hour_start_unix: decisions.hour_start_unix,
+                    container_error: None,
+                }),
+                no_pose: result.stage_drops,
                 leap_seconds: self.rig.time.leap_seconds,
                 time_span_s: result.time_span_s,
                 trajectory_span_s: (track.start_s(), track.end_s()),
@@ -625,7 +626,6 @@ impl LiveGeoreferencer {
                 crs: frame_name,
                 cloud: result.cloud,
                 trajectory_rows: None,
-                container_error: None,
                 clocks: Vec::new(),
             },
             rebuilds: self.rebuilds,

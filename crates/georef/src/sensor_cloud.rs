@@ -10,13 +10,13 @@ use crate::error::{Error, Result};
 use crate::las_output::{AZIMUTH, CloudOptions, CloudSummary, LasTime, RANGE, RING};
 use crate::pipeline::SensorFrame;
 use crate::velodyne;
-use crate::velodyne_input::InputOptions;
+use crate::velodyne_input::VelodyneInputOptions;
 
 /// How a capture is decoded.
 #[derive(Debug, Clone, Default)]
 pub struct DecodeOptions {
     /// Where the streams are in the capture.
-    pub input: InputOptions,
+    pub input: VelodyneInputOptions,
     /// Forces a model instead of the detected one.
     pub model: Option<Model>,
     /// A calibration file's contents instead of the model's built-in one.

@@ -14,7 +14,7 @@ use vlp16::{DataPacket, Decoder, Model};
 
 use crate::clock_sync::{ClockMapping, SyncConfig, SyncReport, estimate};
 use crate::error::{Error, Result};
-use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
+use crate::velodyne_input::{PayloadKind, VelodyneInputOptions, for_each_payload};
 
 /// The synchronisation of one stream, for reports and for re-timing.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,7 +48,7 @@ fn gps_of_host(host_s: f64, leap_seconds: i32) -> f64 {
 /// the packet's own duration: it leaves after its last firing.
 pub fn lidar_clock(
     bytes: &[u8],
-    input: InputOptions,
+    input: VelodyneInputOptions,
     model: Model,
     config: SyncConfig,
 ) -> Result<StreamClock> {

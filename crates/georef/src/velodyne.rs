@@ -27,7 +27,7 @@ use crate::las_output::{
 use crate::pipeline::{PointStage, PoseDrops, TASKS_IN_FLIGHT, TaskStream, time_span};
 use crate::points::{PointFrame, SensorPoints};
 use crate::time_sync::MappedPacketClock;
-use crate::velodyne_input::{InputOptions, PayloadKind, VelodynePayload, for_each_payload};
+use crate::velodyne_input::{PayloadKind, VelodyneInputOptions, VelodynePayload, for_each_payload};
 
 /// Packets decoded per parallel task (the slabs' boundaries: the cloud does
 /// not depend on them, but they stay fixed so that runs are reproducible).
@@ -539,7 +539,7 @@ const READ_AHEAD_BATCHES: usize = 8;
 #[allow(clippy::too_many_arguments)]
 pub fn run<S: PointStage<PointBatch> + 'static>(
     bytes: &[u8],
-    input: InputOptions,
+    input: VelodyneInputOptions,
     decoder: &Decoder,
     clock: PacketClock,
     stage: S,
@@ -893,7 +893,7 @@ mod tests {
         let whole = dir.join("run.las");
         let a = run(
             &bytes,
-            InputOptions::default(),
+            VelodyneInputOptions::default(),
             &decoder,
             PacketClock::Hour(0.0),
             SensorFrame,
@@ -970,7 +970,7 @@ mod tests {
         let cut_run = dir.join("cut.las");
         let c = run(
             cut,
-            InputOptions::default(),
+            VelodyneInputOptions::default(),
             &Decoder::new(Model::Vlp16, DecoderConfig::default()),
             PacketClock::Hour(0.0),
             SensorFrame,

@@ -43,16 +43,20 @@ pub struct VelodynePayload<'a> {
 
 /// Where the Velodyne streams are in a capture.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct InputOptions {
+pub struct VelodyneInputOptions {
     /// UDP destination port of data packets.
     pub data_port: u16,
     /// UDP destination port of position packets.
     pub position_port: u16,
 }
 
-impl Default for InputOptions {
+/// The former name of [`VelodyneInputOptions`], kept for existing call
+/// sites (the end-to-end tests among them).
+pub type InputOptions = VelodyneInputOptions;
+
+impl Default for VelodyneInputOptions {
     fn default() -> Self {
-        InputOptions {
+        VelodyneInputOptions {
             data_port: 2368,
             position_port: 8308,
         }
@@ -131,7 +135,7 @@ pub struct InputWalk {
 /// too but is reported in [`InputWalk::container_error`].
 ///
 /// ```
-/// use georef::velodyne_input::{for_each_payload, InputOptions, PayloadKind};
+/// use georef::velodyne_input::{for_each_payload, PayloadKind, VelodyneInputOptions};
 /// use sensors::pcap::{LinkType, PcapWriter, TimestampResolution, udp_ipv4_ethernet_frame};
 /// let mut w = PcapWriter::new(Vec::new(), TimestampResolution::Microsecond, LinkType::ETHERNET).unwrap();
 /// let src = "192.168.1.201:2368".parse().unwrap();
@@ -139,7 +143,7 @@ pub struct InputWalk {
 /// w.write_frame(1_000, &udp_ipv4_ethernet_frame(src, dst, None, &[0u8; 512]).unwrap()).unwrap();
 /// let bytes = w.into_inner();
 /// let mut kinds = Vec::new();
-/// let walk = for_each_payload(&bytes, InputOptions::default(), |p| {
+/// let walk = for_each_payload(&bytes, VelodyneInputOptions::default(), |p| {
 ///     kinds.push((p.kind, p.host_time_ns));
 ///     Ok(())
 /// })
@@ -149,7 +153,7 @@ pub struct InputWalk {
 /// ```
 pub fn for_each_payload(
     bytes: &[u8],
-    options: InputOptions,
+    options: VelodyneInputOptions,
     mut visit: impl FnMut(VelodynePayload<'_>) -> Result<()>,
 ) -> Result<InputWalk> {
     match Container::detect(bytes) {
@@ -181,7 +185,7 @@ fn count_kind(counts: &mut InputCounts, kind: PayloadKind) {
 
 fn walk_capture(
     bytes: &[u8],
-    options: InputOptions,
+    options: VelodyneInputOptions,
     visit: &mut impl FnMut(VelodynePayload<'_>) -> Result<()>,
 ) -> Result<InputWalk> {
     let capture = Capture::new(bytes)?;

@@ -13,7 +13,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use georef::ibeo_convert::{IbeoConvertOptions, convert_ibeo};
+use georef::convert::{ConvertJob, LidarInput};
+use georef::ibeo_convert::IbeoConvertOptions;
 use georef::ibeo_input::IbeoContainer;
 use georef::las_output::{ExtraDimension, ExtraType};
 use georef::rig::Rig;
@@ -265,28 +266,25 @@ pub fn run(options: &StudyOptions) -> Result<ComparisonResults> {
     let bytes = std::fs::read(session.dir.join("session.mcap"))?;
     let navigation = georef::navigation::read_session(&bytes)?;
     let lux_las = session.dir.join("lux4.las");
-    let lux_summary = convert_ibeo(
-        &bytes,
-        IbeoContainer::Mcap,
-        &navigation,
-        &lux_rig,
-        &IbeoConvertOptions {
+    let lidar = LidarInput::Ibeo {
+        bytes: &bytes,
+        container: IbeoContainer::Mcap,
+        options: IbeoConvertOptions {
             orientation: base_options().orientation,
             position: base_options().position,
             ..IbeoConvertOptions::default()
         },
-        &lux_las,
-        None,
-        &|_| {},
-    )
-    .context("LUX convert")?;
+    };
+    let lux_summary = ConvertJob::new(lidar, &navigation, &lux_rig, &lux_las)
+        .run()
+        .context("LUX convert")?;
     let lux_truth_points =
         TruthPoint::read_all(&std::fs::read(session.dir.join("truth_points_lux.bin"))?);
     let lux_index = TruthIndex::new(lux_truth_points.clone(), &[0, 1, 2, 3]);
     let lux_cloud = read_lux_cloud(&lux_las)?;
     let lux_matched = lux_cloud.match_truth(&lux_index, 1e-6);
     let lux_firings = session.summary.lux_firings;
-    if lux_summary.scans == 0 {
+    if lux_summary.ibeo().is_none_or(|i| i.scans == 0) {
         bail!("the LUX produced no scan");
     }
 

@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use georef::capture_scan::scan_capture;
-use georef::convert::{ConvertOptions, ConvertSummary, convert};
+use georef::convert::{ConvertJob, ConvertOptions, ConvertSummary, LidarInput};
 use georef::rig::{ClockSource, Rig};
 use georef::trajectory::{OrientationInterp, PositionInterp};
 use nalgebra::Vector3;
@@ -247,17 +247,14 @@ impl Session {
         let navigation = georef::navigation::read_session(&bytes)?;
         let scan = scan_capture(&bytes, options.input)?;
         let out = self.dir.join(format!("{label}.las"));
-        let summary = convert(
-            &bytes,
-            &scan,
-            &navigation,
-            rig,
-            options,
-            &out,
-            None,
-            &|_| {},
-        )
-        .with_context(|| format!("{}: convert {label}", self.name))?;
+        let lidar = LidarInput::Velodyne {
+            bytes: &bytes,
+            scan: &scan,
+            options: options.clone(),
+        };
+        let summary = ConvertJob::new(lidar, &navigation, rig, &out)
+            .run()
+            .with_context(|| format!("{}: convert {label}", self.name))?;
         let cloud = StudyCloud::read(&out)?;
         Ok((summary, cloud))
     }
