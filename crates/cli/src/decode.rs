@@ -7,11 +7,11 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
 use georef::capture_scan::scan_capture_with_progress;
-use georef::ibeo_cloud::{
-    IbeoCloudTime, IbeoDecodeOptions, IbeoDecodeSummary, decode_ibeo_to_cloud,
-};
+use georef::ibeo_cloud::{IbeoCloudTime, IbeoDecodeOptions, IbeoDecodeSummary};
 use georef::ibeo_input::{IbeoContainer, IbeoInputOptions, detect_ibeo};
-use georef::sensor_cloud::{CloudTime, DecodeOptions, DecodeSummary, decode_to_cloud};
+use georef::sensor_cloud::{
+    CloudTime, DecodeInput, DecodeJob, DecodeSummary, VelodyneDecodeOptions, VelodyneDecodeSummary,
+};
 use georef::velodyne_input::InputOptions;
 use serde_json::json;
 use vlp16::{Calibration, DecoderConfig, Model, ReturnSelection};
@@ -125,7 +125,7 @@ pub fn run(args: DecodeArgs) -> Result<()> {
         }
         None => None,
     };
-    let options = DecodeOptions {
+    let options = VelodyneDecodeOptions {
         input: input_options,
         model,
         calibration,
@@ -159,11 +159,21 @@ pub fn run(args: DecodeArgs) -> Result<()> {
     let bar = bytes_bar(bytes.len() as u64, quiet, "decode");
     // The scan touched every page; decoding reads them again in order.
     input.release_before(u64::MAX);
-    let summary = decode_to_cloud(bytes, &scan, &options, &args.output, &|done| {
+    let progress = |done| {
         bar.set_position(done);
         // Keep 16 MiB behind the reading point (decoding context).
         input.release_before(done.saturating_sub(16 << 20));
-    })
+    };
+    let job = DecodeInput::Velodyne {
+        bytes,
+        scan: &scan,
+        options,
+    };
+    let summary = match DecodeJob::new(job, &args.output).progress(&progress).run() {
+        Ok(DecodeSummary::Velodyne(s)) => Ok(s),
+        Ok(DecodeSummary::Ibeo(_)) => Err(georef::Error::NoData("not a Velodyne decode".into())),
+        Err(e) => Err(e),
+    }
     .with_context(|| {
         format!(
             "decoding {} into {}",
@@ -199,7 +209,7 @@ fn time_json(t: &CloudTime) -> serde_json::Value {
 fn summary_json(
     args: &DecodeArgs,
     scan: &georef::capture_scan::CaptureScan,
-    s: &DecodeSummary,
+    s: &VelodyneDecodeSummary,
     elapsed: f64,
 ) -> serde_json::Value {
     json!({
@@ -237,7 +247,7 @@ fn summary_json(
 fn print_summary(
     args: &DecodeArgs,
     scan: &georef::capture_scan::CaptureScan,
-    s: &DecodeSummary,
+    s: &VelodyneDecodeSummary,
     elapsed: f64,
 ) {
     println!(
@@ -322,9 +332,17 @@ fn run_ibeo(
     };
     let quiet = args.quiet || args.json;
     let bar = bytes_bar(bytes.len() as u64, quiet, "decode");
-    let summary = decode_ibeo_to_cloud(bytes, container, &options, &args.output, &|done| {
-        bar.set_position(done);
-    })
+    let progress = |done| bar.set_position(done);
+    let job = DecodeInput::Ibeo {
+        bytes,
+        container,
+        options,
+    };
+    let summary = match DecodeJob::new(job, &args.output).progress(&progress).run() {
+        Ok(DecodeSummary::Ibeo(s)) => Ok(s),
+        Ok(DecodeSummary::Velodyne(_)) => Err(georef::Error::NoData("not an Ibeo decode".into())),
+        Err(e) => Err(e),
+    }
     .with_context(|| {
         format!(
             "decoding {} into {}",

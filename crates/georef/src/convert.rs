@@ -19,9 +19,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use nalgebra::{Rotation3, Vector3};
-use vlp16::{
-    Calibration, DecodeCounts, Decoder, DecoderConfig, FiringAzimuth, FiringTime, Model, PointBatch,
-};
+use vlp16::{Calibration, DecodeCounts, Decoder, DecoderConfig, FiringAzimuth, FiringTime, Model};
 
 use crate::capture_scan::CaptureScan;
 use crate::clock_sync::SyncConfig;
@@ -751,7 +749,7 @@ impl LidarSetup {
             offset: frame.las_offset()?,
             time: LasTime::AdjustedStandardGps,
             wkt: Some(frame.wkt()),
-            extra: PointBatch::extra_dimensions(PointFrame::World),
+            extra: velodyne::extra_dimensions(PointFrame::World),
             system_identifier: model.name().to_owned(),
             ..CloudOptions::default()
         };

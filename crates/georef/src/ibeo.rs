@@ -280,3 +280,204 @@ impl<S: PointStage<LuxPointBatch> + 'static> ScanPipeline<S> {
         self.stream.fail(e)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::las_output::{CloudWriter, LasTime};
+    use crate::pipeline::SensorFrame;
+
+    /// Scan `k` of a made-up sweep: `n` points, two echoes of the same
+    /// layer at every other angle, flags cycling through none, clutter,
+    /// ground, dirt, transparent; times 100 s + k + i ms on the sensor clock.
+    fn scan(k: usize, n: usize) -> LuxPointBatch {
+        let mut b = LuxPointBatch::default();
+        for i in 0..n {
+            let pair = i / 2;
+            b.x.push(10.0 + i as f32 * 0.25);
+            b.y.push(-(k as f32) - 0.5);
+            b.z.push(0.125 * (i % 4) as f32);
+            b.time_s.push(100.0 + k as f64 + i as f64 * 1e-3);
+            b.angle_deg.push(50.0 - pair as f32 * 0.25);
+            b.range_m.push(10.0 + i as f32);
+            b.layer.push((pair % 4) as u8);
+            // Every other pair is a double echo (echo 0 then 1), the others
+            // two single echoes of neighbouring layers.
+            let double = pair % 2 == 0;
+            b.echo.push(if double { (i % 2) as u8 } else { 0 });
+            if !double {
+                *b.layer.last_mut().unwrap() = ((pair + i % 2) % 4) as u8;
+            }
+            b.flags.push([0x00, 0x02, 0x04, 0x08, 0x01][i % 5]);
+            b.echo_width_cm.push(30 + (i * 7 % 300) as u16);
+            b.scan_number.push(k as u16);
+        }
+        b
+    }
+
+    /// What the LAS fields of point `i` of `b` must be, from the rules in
+    /// the module's documentation: (class, return number, number of
+    /// returns, intensity, user data, extra bytes).
+    fn expected(b: &LuxPointBatch, i: usize) -> (u8, u8, u8, u16, u8, Vec<u8>) {
+        let class = match b.flags[i] {
+            0x02 | 0x08 => 7,
+            0x04 => 2,
+            _ => 0,
+        };
+        let same = |j: usize| b.angle_deg[j] == b.angle_deg[i] && b.layer[j] == b.layer[i];
+        let highest = (0..b.len())
+            .filter(|&j| same(j))
+            .map(|j| b.echo[j])
+            .max()
+            .unwrap();
+        let w = b.echo_width_cm[i].to_le_bytes();
+        (
+            class,
+            b.echo[i] + 1,
+            highest + 1,
+            b.echo_width_cm[i],
+            b.layer[i],
+            vec![b.echo[i], w[0], w[1], b.layer[i]],
+        )
+    }
+
+    #[test]
+    fn lux_points_carry_their_own_las_fields_in_order_across_tasks() {
+        // 2.5 tasks of scans, each shifted by its own clock.
+        let scans: Vec<LuxPointBatch> = (0..TASK_SCANS * 5 / 2).map(|k| scan(k, 24)).collect();
+        let shift = |k: usize| 1000.0 + k as f64 * 0.5;
+        let dir = std::env::temp_dir().join(format!("ibeo-scan-pipeline-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("lux.las");
+        let options = CloudOptions {
+            time: LasTime::WeekOrRelative,
+            extra: LuxPointBatch::extra_dimensions(PointFrame::Sensor),
+            ..CloudOptions::default()
+        };
+        let mut pipeline = ScanPipeline::new(SensorFrame, options, &out).unwrap();
+        for (k, s) in scans.iter().enumerate() {
+            pipeline
+                .push(s.clone(), ScanClock::Shift(shift(k)))
+                .unwrap();
+        }
+        let summary = pipeline.finish().unwrap();
+        let total: usize = scans.iter().map(LuxPointBatch::len).sum();
+        assert_eq!(summary.cloud.points, total as u64);
+        assert_eq!(summary.stage_drops, PoseDrops::default());
+        let last = scans.len() - 1;
+        assert_eq!(
+            summary.time_span_s,
+            Some((100.0 + shift(0), 100.0 + last as f64 + 23e-3 + shift(last)))
+        );
+        // Read back by the `las` crate: every point in input order.
+        let points: Vec<las::Point> = las::Reader::from_path(&out)
+            .unwrap()
+            .read_all()
+            .unwrap()
+            .points()
+            .map(|p| p.unwrap())
+            .collect();
+        assert_eq!(points.len(), total);
+        let mut p = points.iter();
+        for (k, s) in scans.iter().enumerate() {
+            for i in 0..s.len() {
+                let q = p.next().unwrap();
+                let (class, ret, returns, intensity, user, extra) = expected(s, i);
+                assert_eq!(u8::from(q.classification), class, "scan {k} point {i}");
+                assert_eq!(q.return_number, ret);
+                assert_eq!(q.number_of_returns, returns, "scan {k} point {i}");
+                assert_eq!(q.intensity, intensity);
+                assert_eq!(q.user_data, user);
+                assert_eq!(q.extra_bytes, extra);
+                assert!((q.scan_angle - s.angle_deg[i]).abs() < 0.006);
+                assert!((q.x - f64::from(s.x[i])).abs() < 6e-4);
+                assert!((q.y - f64::from(s.y[i])).abs() < 6e-4);
+                assert!((q.z - f64::from(s.z[i])).abs() < 6e-4);
+                assert_eq!(q.gps_time, Some(s.time_s[i] + shift(k)));
+            }
+        }
+        // The same scans packed by hand into one slab and written directly.
+        let packer = RecordPacker::new(&CloudOptions {
+            time: LasTime::WeekOrRelative,
+            extra: LuxPointBatch::extra_dimensions(PointFrame::Sensor),
+            ..CloudOptions::default()
+        });
+        let mut slab = packer.slab(0);
+        for (k, s) in scans.iter().enumerate() {
+            let mut s = s.clone();
+            ScanClock::Shift(shift(k)).apply(&mut s);
+            s.pack_placed(PointFrame::Sensor, &packer, &mut slab, 0, |_, p| Some(p));
+        }
+        let one = dir.join("one.las");
+        let mut writer = CloudWriter::create(
+            &one,
+            CloudOptions {
+                time: LasTime::WeekOrRelative,
+                extra: LuxPointBatch::extra_dimensions(PointFrame::Sensor),
+                ..CloudOptions::default()
+            },
+        )
+        .unwrap();
+        writer.write_packed(&slab).unwrap();
+        assert_eq!(writer.finish().unwrap(), summary.cloud);
+        assert!(std::fs::read(&one).unwrap() == std::fs::read(&out).unwrap());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn mapped_scan_clock_is_the_host_mapping_plus_leap_seconds_and_offset() {
+        let mapping = ClockMapping {
+            offset_s: 37.0,
+            skew: 40e-6,
+            reference_s: 1.7e9,
+        };
+        let mut b = scan(0, 3);
+        b.time_s = vec![1.7e9, 1.7e9 + 0.04, 1.7e9 + 0.08];
+        let before = b.time_s.clone();
+        ScanClock::Mapped {
+            mapping,
+            leap_seconds: 18,
+            offset_s: 0.25,
+        }
+        .apply(&mut b);
+        for (t, s) in b.time_s.iter().zip(before) {
+            // host = s + offset + skew·(s − reference); GPS = host − 315964800 + 18.
+            let host = s + 37.0 + 40e-6 * (s - 1.7e9);
+            let gps = host - 315_964_800.0 + 18.0 + 0.25;
+            assert!((t - gps).abs() < 1e-6, "{t} {gps}");
+        }
+    }
+
+    #[test]
+    fn lux_point_out_of_the_las_range_fails_the_run_instead_of_vanishing() {
+        // The Velodyne-layout detour (LuxRepacker) ignored the packer's
+        // refusal of a coordinate beyond the LAS integers and silently
+        // dropped the point; now the writer refuses the slab, as for a
+        // Velodyne point, and no cloud is left behind.
+        let dir = std::env::temp_dir().join(format!("ibeo-out-of-range-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("lux.las");
+        let options = CloudOptions {
+            extra: LuxPointBatch::extra_dimensions(PointFrame::Sensor),
+            ..CloudOptions::default()
+        };
+        let mut pipeline = ScanPipeline::new(SensorFrame, options, &out).unwrap();
+        let mut far = scan(0, 4);
+        far.x[2] = 3e7; // 3·10¹⁰ mm: beyond an i32
+        pipeline.push(far, ScanClock::Shift(0.0)).unwrap();
+        let e = pipeline.finish().unwrap_err();
+        assert!(
+            matches!(
+                e,
+                crate::Error::CoordinateOutOfRange {
+                    index: 2,
+                    axis: "x",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        assert!(!out.exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

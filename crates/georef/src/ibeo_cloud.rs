@@ -152,8 +152,8 @@ fn to_cloud_points(
 /// Decodes the scans of an Ibeo input (`bytes`, of `container`) into a
 /// cloud at `output` in the sensor frame. Undecodable messages are counted
 /// and skipped; an input without a single decodable scan is an error that
-/// names the first bad message.
-pub fn decode_ibeo_to_cloud(
+/// names the first bad message. Run by [`crate::sensor_cloud::decode`].
+pub(crate) fn decode_ibeo_to_cloud(
     bytes: &[u8],
     container: IbeoContainer,
     options: &IbeoDecodeOptions,

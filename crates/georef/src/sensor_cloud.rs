@@ -1,5 +1,7 @@
-//! `decode`: a capture's Velodyne packets to a LAS/LAZ cloud in the LiDAR
-//! frame, with per-firing time, in parallel chunks and one ordered writer.
+//! `decode`: a LiDAR input to a LAS/LAZ cloud in the sensor frame — one
+//! entry point ([`decode`], a [`DecodeJob`]) for both sensors: Velodyne
+//! packets with per-firing time on the streaming pipeline, Ibeo LUX scans
+//! by [`crate::ibeo_cloud`].
 
 use std::path::Path;
 
@@ -7,14 +9,16 @@ use vlp16::{Calibration, DecodeCounts, Decoder, DecoderConfig, Model};
 
 use crate::capture_scan::CaptureScan;
 use crate::error::{Error, Result};
+use crate::ibeo_cloud::{IbeoDecodeOptions, IbeoDecodeSummary};
+use crate::ibeo_input::IbeoContainer;
 use crate::las_output::{AZIMUTH, CloudOptions, CloudSummary, LasTime, RANGE, RING};
 use crate::pipeline::SensorFrame;
 use crate::velodyne;
 use crate::velodyne_input::VelodyneInputOptions;
 
-/// How a capture is decoded.
+/// How a capture of Velodyne packets is decoded.
 #[derive(Debug, Clone, Default)]
-pub struct DecodeOptions {
+pub struct VelodyneDecodeOptions {
     /// Where the streams are in the capture.
     pub input: VelodyneInputOptions,
     /// Forces a model instead of the detected one.
@@ -43,9 +47,12 @@ pub enum CloudTime {
     PastTheHour,
 }
 
-/// What `decode` did.
+/// The former name of [`VelodyneDecodeOptions`].
+pub type DecodeOptions = VelodyneDecodeOptions;
+
+/// What `decode` did with Velodyne packets.
 #[derive(Debug, Clone, PartialEq)]
-pub struct DecodeSummary {
+pub struct VelodyneDecodeSummary {
     /// The model decoded (and why).
     pub model: Model,
     /// How the model was decided.
@@ -68,16 +75,114 @@ pub struct DecodeSummary {
     pub container_error: Option<String>,
 }
 
+/// The LiDAR input of a `decode` job, by sensor.
+#[derive(Debug, Clone)]
+pub enum DecodeInput<'a> {
+    /// Velodyne packets: a whole capture and its
+    /// [`crate::capture_scan::scan_capture`].
+    Velodyne {
+        /// The capture's bytes.
+        bytes: &'a [u8],
+        /// What the capture holds (model, hour).
+        scan: &'a CaptureScan,
+        /// How the packets are read and decoded.
+        options: VelodyneDecodeOptions,
+    },
+    /// Ibeo LUX scans (`.idc`, pcap/pcapng of the TCP stream, MCAP).
+    Ibeo {
+        /// The input's bytes.
+        bytes: &'a [u8],
+        /// Which container they are.
+        container: IbeoContainer,
+        /// How the scans are read and made points.
+        options: IbeoDecodeOptions,
+    },
+}
+
+/// What `decode` did, by sensor.
+#[derive(Debug, Clone, PartialEq)]
+pub enum DecodeSummary {
+    /// Velodyne packets.
+    Velodyne(VelodyneDecodeSummary),
+    /// Ibeo LUX scans.
+    Ibeo(IbeoDecodeSummary),
+}
+
+impl DecodeSummary {
+    /// The cloud written.
+    pub fn cloud(&self) -> &CloudSummary {
+        match self {
+            DecodeSummary::Velodyne(v) => &v.cloud,
+            DecodeSummary::Ibeo(i) => &i.cloud,
+        }
+    }
+}
+
+/// A `decode` job: a LiDAR input and the cloud to write, run by
+/// [`DecodeJob::run`] (or [`decode`]).
+pub struct DecodeJob<'a> {
+    input: DecodeInput<'a>,
+    output: &'a Path,
+    progress: &'a (dyn Fn(u64) + Sync),
+}
+
+impl<'a> DecodeJob<'a> {
+    /// Decodes `input` into the cloud `output` (`.las` or `.laz`), in the
+    /// sensor frame; no progress.
+    pub fn new(input: DecodeInput<'a>, output: &'a Path) -> DecodeJob<'a> {
+        DecodeJob {
+            input,
+            output,
+            progress: &|_| {},
+        }
+    }
+
+    /// Tells `progress` the byte offset of the input reached, now and then.
+    pub fn progress(mut self, progress: &'a (dyn Fn(u64) + Sync)) -> DecodeJob<'a> {
+        self.progress = progress;
+        self
+    }
+
+    /// Runs the job.
+    pub fn run(self) -> Result<DecodeSummary> {
+        decode(self)
+    }
+}
+
+/// Runs a `decode` job.
+pub fn decode(job: DecodeJob<'_>) -> Result<DecodeSummary> {
+    match &job.input {
+        DecodeInput::Velodyne {
+            bytes,
+            scan,
+            options,
+        } => decode_velodyne(bytes, scan, options, job.output, job.progress)
+            .map(DecodeSummary::Velodyne),
+        DecodeInput::Ibeo {
+            bytes,
+            container,
+            options,
+        } => crate::ibeo_cloud::decode_ibeo_to_cloud(
+            bytes,
+            *container,
+            options,
+            job.output,
+            job.progress,
+        )
+        .map(DecodeSummary::Ibeo),
+    }
+}
+
 /// Decodes the data packets of `bytes` (a whole capture) into a cloud at
 /// `output`. `scan` is the capture's [`crate::capture_scan::scan_capture`];
 /// `progress` is told the byte offset reached after each chunk.
-pub fn decode_to_cloud(
+fn decode_velodyne(
     bytes: &[u8],
     scan: &CaptureScan,
-    options: &DecodeOptions,
+    options: &VelodyneDecodeOptions,
     output: &Path,
     progress: &(dyn Fn(u64) + Sync),
-) -> Result<DecodeSummary> {
+) -> Result<VelodyneDecodeSummary> {
     let evidence = scan.model.as_ref();
     let model = options
         .model
@@ -134,7 +239,7 @@ pub fn decode_to_cloud(
         output,
         progress,
     )?;
-    Ok(DecodeSummary {
+    Ok(VelodyneDecodeSummary {
         model,
         model_reason: match (options.model, evidence) {
             (Some(m), _) => format!("{m} given by --model"),

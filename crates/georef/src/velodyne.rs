@@ -781,6 +781,12 @@ impl<'a> BatchColumns<'a> {
     }
 }
 
+/// The extra-bytes dimensions of Velodyne points in `frame` (those of
+/// [`SensorPoints::extra_dimensions`] for the Velodyne batch).
+pub fn extra_dimensions(frame: PointFrame) -> Vec<ExtraDimension> {
+    <PointBatch as SensorPoints>::extra_dimensions(frame)
+}
+
 /// The Velodyne's points, in the LiDAR frame (x forward, y left, z up):
 /// LAS fields per [`BatchColumns::fields`]; extra bytes `ring`, `azimuth`
 /// (degrees), `range` (metres) in the sensor frame (DESIGN §4), `ring`,
