@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use clean::{FilterConfig, TileOptions};
 use georef::ibeo_input::IbeoInputOptions;
 use georef::trajectory::{OrientationInterp, PositionInterp};
-use georef::velodyne_input::InputOptions;
+use georef::velodyne_input::VelodyneInputOptions;
 use serde_json::json;
 use vlp16::{FiringAzimuth, FiringTime};
 
@@ -33,7 +33,7 @@ pub struct ConvertSettings {
     /// Velodyne: which time each point carries.
     pub firing_time: FiringTime,
     /// Velodyne: the UDP ports of data and position packets in a capture.
-    pub velodyne_input: InputOptions,
+    pub velodyne_input: VelodyneInputOptions,
     /// Ibeo: the TCP port of the LUX stream in a capture.
     pub ibeo_input: IbeoInputOptions,
     /// Ibeo: which layer is the lowest beam.

@@ -13,7 +13,7 @@ use clap::Args;
 use georef::capture_scan::{CaptureScan, scan_capture};
 use georef::ibeo_cloud::{IbeoSummary, summarize_ibeo};
 use georef::ibeo_input::{IbeoContainer, IbeoInputOptions, detect_ibeo};
-use georef::velodyne_input::InputOptions;
+use georef::velodyne_input::VelodyneInputOptions;
 use sensors::detect::{Format, detect_with_evidence};
 use sensors::mcap::SessionSummary;
 use sensors::{LogSummary, TimeBase};
@@ -100,7 +100,7 @@ fn describe(bytes: &[u8], args: &InfoArgs) -> Result<Value> {
     };
     let mut report = match format {
         Format::Pcap | Format::Pcapng => {
-            let options = InputOptions {
+            let options = VelodyneInputOptions {
                 data_port: args.data_port,
                 position_port: args.position_port,
             };

@@ -9,7 +9,7 @@ use georef::capture_scan::scan_capture;
 use georef::clock_sync::SyncConfig;
 use georef::navigation_input::{NavigationSettings, NavigationSource, load_navigation};
 use georef::time_sync::{attitude_clock, fix_clock, lidar_clock};
-use georef::velodyne_input::{Container, InputOptions};
+use georef::velodyne_input::{Container, VelodyneInputOptions};
 use serde_json::{Value, json};
 
 use crate::input::{InputBytes, MappedFiles};
@@ -46,9 +46,9 @@ pub fn run(args: SyncArgs) -> Result<()> {
         let mut clocks = Vec::new();
         let container = Container::detect(bytes);
         if container.is_some() {
-            let options = InputOptions {
+            let options = VelodyneInputOptions {
                 data_port: args.data_port,
-                ..InputOptions::default()
+                ..VelodyneInputOptions::default()
             };
             let scan =
                 scan_capture(bytes, options).with_context(|| format!("{}", path.display()))?;
