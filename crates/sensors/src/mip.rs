@@ -252,6 +252,8 @@ pub struct MipFramer<'a> {
     pos: usize,
     stats: FramingStats,
     malformed: u64,
+    /// Bytes run through a checksum (work done; see [`Self::bytes_examined`]).
+    examined: std::cell::Cell<u64>,
     /// Stop at the first incomplete packet (more bytes are coming).
     incremental: bool,
 }
@@ -264,6 +266,7 @@ impl<'a> MipFramer<'a> {
             pos: 0,
             stats: FramingStats::default(),
             malformed: 0,
+            examined: std::cell::Cell::new(0),
             incremental: false,
         }
     }
@@ -287,6 +290,12 @@ impl<'a> MipFramer<'a> {
         self.malformed
     }
 
+    /// Work done so far: bytes run through a checksum (at most the longest
+    /// frame, 261 bytes, per sync byte: linear in the input).
+    pub fn bytes_examined(&self) -> u64 {
+        self.examined.get()
+    }
+
     /// Bytes consumed so far (frames, skipped bytes and a truncated tail).
     pub fn position(&self) -> usize {
         self.pos
@@ -308,6 +317,7 @@ impl<'a> MipFramer<'a> {
         };
         let end = total - CHECKSUM_LEN;
         let stored = u16::from_be_bytes([packet[end], packet[end + 1]]);
+        self.examined.set(self.examined.get() + end as u64);
         if fletcher16(&packet[..end]) != stored {
             return Ok(None);
         }

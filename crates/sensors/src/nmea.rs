@@ -96,10 +96,12 @@ fn hex_digit(b: u8) -> Option<u8> {
     (b as char).to_digit(16).map(|d| d as u8)
 }
 
-fn candidate(bytes: &[u8], pos: usize, index: u64) -> Candidate<'_> {
+/// `examined` counts the bytes looked at (the scan for `*`, the checksum).
+fn candidate<'a>(bytes: &'a [u8], pos: usize, index: u64, examined: &mut u64) -> Candidate<'a> {
     let rest = &bytes[pos..];
     let mut star = None;
     for (i, &b) in rest.iter().enumerate().skip(1) {
+        *examined += 1;
         if i > MAX_SENTENCE_LEN {
             return Candidate::NotAFrame;
         }
@@ -124,6 +126,7 @@ fn candidate(bytes: &[u8], pos: usize, index: u64) -> Candidate<'_> {
         return Candidate::NotAFrame;
     };
     let text = &rest[1..star];
+    *examined += text.len() as u64 + 2;
     if checksum(text) != (hi << 4 | lo) {
         return Candidate::BadChecksum;
     }
@@ -160,6 +163,8 @@ fn candidate(bytes: &[u8], pos: usize, index: u64) -> Candidate<'_> {
 #[derive(Debug, Clone)]
 pub struct Framer<'a> {
     scan: Resync<'a>,
+    /// Bytes the candidates looked at.
+    examined: u64,
 }
 
 impl<'a> Framer<'a> {
@@ -167,6 +172,7 @@ impl<'a> Framer<'a> {
     pub fn new(bytes: &'a [u8]) -> Self {
         Framer {
             scan: Resync::new(bytes),
+            examined: 0,
         }
     }
 
@@ -175,6 +181,7 @@ impl<'a> Framer<'a> {
     pub(crate) fn incremental(bytes: &'a [u8]) -> Self {
         Framer {
             scan: Resync::incremental(bytes),
+            examined: 0,
         }
     }
 
@@ -182,13 +189,23 @@ impl<'a> Framer<'a> {
     pub fn stats(&self) -> FramingStats {
         self.scan.stats()
     }
+
+    /// Work done so far: bytes looked at by the candidates (linear in the
+    /// input whatever it holds).
+    pub fn bytes_examined(&self) -> u64 {
+        self.examined
+    }
 }
 
 impl<'a> Iterator for Framer<'a> {
     type Item = Sentence<'a>;
 
     fn next(&mut self) -> Option<Sentence<'a>> {
-        self.scan.next_frame(|b| b == b'$' || b == b'!', candidate)
+        let examined = &mut self.examined;
+        self.scan.next_frame(
+            |b| b == b'$' || b == b'!',
+            |bytes, pos, index| candidate(bytes, pos, index, examined),
+        )
     }
 }
 

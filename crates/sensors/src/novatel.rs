@@ -50,7 +50,7 @@
 use nalgebra::Vector3;
 
 use crate::error::{Error, Result};
-use crate::framing::Resync;
+use crate::framing::{NovatelCrc32, Resync, SegmentCrc};
 use crate::records::{
     AttitudeSample, FixPosition, FixQuality, PositionFix, TimeBase, Timestamp,
     attitude_from_ned_frd_euler, ned_frd_euler_from_attitude,
@@ -137,7 +137,7 @@ pub fn log_id(name: &str) -> Option<u16> {
     LOG_NAMES.iter().find(|(_, n)| *n == name).map(|(i, _)| *i)
 }
 
-const CRC_TABLE: [u32; 256] = {
+pub(crate) const CRC_TABLE: [u32; 256] = {
     let mut table = [0u32; 256];
     let mut i = 0;
     while i < 256 {
@@ -280,7 +280,11 @@ fn le_f64(b: &[u8], at: usize) -> Option<f64> {
     ))
 }
 
-fn binary_candidate(bytes: &[u8], pos: usize) -> Candidate<'_> {
+fn binary_candidate<'a>(
+    bytes: &'a [u8],
+    pos: usize,
+    crcs: &mut SegmentCrc<NovatelCrc32>,
+) -> Candidate<'a> {
     let rest = &bytes[pos..];
     if rest.len() < 4 {
         return if rest.iter().zip(SYNC_LONG).all(|(a, b)| *a == b)
@@ -313,7 +317,7 @@ fn binary_candidate(bytes: &[u8], pos: usize) -> Candidate<'_> {
         return Candidate::Incomplete;
     }
     let stored = le_u32(rest, header_len + body_len).unwrap_or(0);
-    if crc32(&rest[..header_len + body_len]) != stored {
+    if crcs.crc(bytes, pos, pos + header_len + body_len) != stored {
         return Candidate::BadChecksum;
     }
     let h = &rest[..header_len];
@@ -395,10 +399,12 @@ fn parse_ascii_header(text: &str) -> Option<Header<'_>> {
     })
 }
 
-fn ascii_candidate(bytes: &[u8], pos: usize) -> Candidate<'_> {
+/// `examined` counts the bytes looked at (scan for `*`, CRC digits, CRC).
+fn ascii_candidate<'a>(bytes: &'a [u8], pos: usize, examined: &mut u64) -> Candidate<'a> {
     let rest = &bytes[pos..];
     let mut star = None;
     for (i, &b) in rest.iter().enumerate().skip(1) {
+        *examined += 1;
         if i > MAX_ASCII_LEN {
             return Candidate::NotAFrame;
         }
@@ -424,6 +430,7 @@ fn ascii_candidate(bytes: &[u8], pos: usize) -> Candidate<'_> {
         return Candidate::NotAFrame;
     };
     let text = &rest[1..star];
+    *examined += (text.len() + digits.len()) as u64;
     if crc32(text) != stored {
         return Candidate::BadChecksum;
     }
@@ -459,6 +466,10 @@ fn ascii_candidate(bytes: &[u8], pos: usize) -> Candidate<'_> {
 #[derive(Debug, Clone)]
 pub struct Framer<'a> {
     scan: Resync<'a>,
+    /// CRCs of binary candidates, each input byte run through the table once.
+    crcs: SegmentCrc<NovatelCrc32>,
+    /// Bytes the ASCII candidates looked at.
+    ascii_examined: u64,
 }
 
 impl<'a> Framer<'a> {
@@ -466,6 +477,8 @@ impl<'a> Framer<'a> {
     pub fn new(bytes: &'a [u8]) -> Self {
         Framer {
             scan: Resync::new(bytes),
+            crcs: SegmentCrc::default(),
+            ascii_examined: 0,
         }
     }
 
@@ -474,12 +487,20 @@ impl<'a> Framer<'a> {
     pub(crate) fn incremental(bytes: &'a [u8]) -> Self {
         Framer {
             scan: Resync::incremental(bytes),
+            crcs: SegmentCrc::default(),
+            ascii_examined: 0,
         }
     }
 
     /// Counts so far (final once iteration has ended).
     pub fn stats(&self) -> FramingStats {
         self.scan.stats()
+    }
+
+    /// Work done so far: input bytes run through a CRC or looked at by an
+    /// ASCII candidate (linear in the input whatever it holds).
+    pub fn bytes_examined(&self) -> u64 {
+        self.crcs.examined() + self.ascii_examined
     }
 }
 
@@ -491,9 +512,9 @@ impl<'a> Iterator for Framer<'a> {
             |b| b == 0xAA || b == b'#',
             |bytes, pos, _| {
                 if bytes[pos] == b'#' {
-                    ascii_candidate(bytes, pos)
+                    ascii_candidate(bytes, pos, &mut self.ascii_examined)
                 } else {
-                    binary_candidate(bytes, pos)
+                    binary_candidate(bytes, pos, &mut self.crcs)
                 }
             },
         )

@@ -37,6 +37,7 @@ pub use ::sbp::messages::navigation::{
 };
 
 use crate::error::{Error, Result};
+use crate::framing::{SegmentCrc, Xmodem16};
 use crate::records::{FixPosition, FixQuality, PositionFix, TimeBase, Timestamp};
 use crate::stats::{FramingStats, LogSummary};
 use crate::time;
@@ -88,7 +89,7 @@ const fn crc_table() -> [u16; 256] {
     }
     table
 }
-static CRC_TABLE: [u16; 256] = crc_table();
+pub(crate) static CRC_TABLE: [u16; 256] = crc_table();
 
 /// CRC-16/XMODEM (polynomial 0x1021, initial value 0, no reflection).
 ///
@@ -194,6 +195,8 @@ pub struct SbpFramer<'a> {
     data: &'a [u8],
     pos: usize,
     stats: FramingStats,
+    /// CRCs of the candidates, each input byte run through the table once.
+    crcs: std::cell::RefCell<SegmentCrc<Xmodem16>>,
     /// Stop at the first incomplete frame (more bytes are coming).
     incremental: bool,
 }
@@ -205,6 +208,7 @@ impl<'a> SbpFramer<'a> {
             data,
             pos: 0,
             stats: FramingStats::default(),
+            crcs: Default::default(),
             incremental: false,
         }
     }
@@ -221,6 +225,12 @@ impl<'a> SbpFramer<'a> {
     /// Counts so far (complete once the iterator returned `None`).
     pub fn stats(&self) -> FramingStats {
         self.stats
+    }
+
+    /// Work done so far: input bytes run through the CRC (each at most
+    /// once, however dense the preambles: linear in the input).
+    pub fn bytes_examined(&self) -> u64 {
+        self.crcs.borrow().examined()
     }
 
     /// Bytes consumed so far (frames, skipped bytes and a truncated tail).
@@ -240,7 +250,8 @@ impl<'a> SbpFramer<'a> {
             return Err(());
         };
         let stored = u16::from_le_bytes([frame[total - 2], frame[total - 1]]);
-        Ok((crc16_xmodem(&frame[1..total - 2]) == stored).then_some(total))
+        let crc = self.crcs.borrow_mut().crc(d, at + 1, at + total - 2);
+        Ok((crc == u32::from(stored)).then_some(total))
     }
 }
 
