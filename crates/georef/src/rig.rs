@@ -95,9 +95,11 @@ pub struct LidarConfig {
     pub calibration: Option<PathBuf>,
     /// `mount_rpy_deg`: boresight rotation `[roll, pitch, yaw]`, degrees,
     /// LiDAR frame → vehicle frame (default zero).
+    #[serde(deserialize_with = "three_numbers::exactly")]
     pub mount_rpy_deg: [f64; 3],
     /// `lever_arm_m`: the LiDAR's optical centre in the vehicle frame (FLU),
     /// metres (default zero).
+    #[serde(deserialize_with = "three_numbers::exactly")]
     pub lever_arm_m: [f64; 3],
     /// `min_range_m`: returns closer than this are dropped, metres (default 0.5).
     pub min_range_m: f64,
@@ -168,6 +170,7 @@ pub struct ImuConfig {
     pub format: Option<ImuFormat>,
     /// `mount_rpy_deg`: `[roll, pitch, yaw]`, degrees, IMU frame (as FLU) →
     /// vehicle frame (default zero).
+    #[serde(deserialize_with = "three_numbers::exactly")]
     pub mount_rpy_deg: [f64; 3],
     /// `heading_offset_deg`: added to the IMU's reported heading, degrees,
     /// clockwise from north (default 0; `calibrate heading` estimates it).
@@ -207,9 +210,11 @@ pub struct GnssConfig {
     /// `base_llh`: the RTK base `[lat_deg, lon_deg, ellipsoidal height_m]`;
     /// required for `position = "baseline"`.
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, deserialize_with = "three_numbers::optional")]
     pub base_llh: Option<[f64; 3]>,
     /// `antenna_lever_arm_m`: the antenna phase centre in the vehicle frame
     /// (FLU), metres (default zero).
+    #[serde(deserialize_with = "three_numbers::exactly")]
     pub antenna_lever_arm_m: [f64; 3],
     /// `require_fix`: fixes below this quality give no pose (default `rtk-fixed`).
     pub require_fix: RequiredFix,
@@ -331,6 +336,7 @@ pub struct OutputConfig {
     /// `origin_llh`: the ENU origin `[lat_deg, lon_deg, ellipsoidal
     /// height_m]`; default `gnss.base_llh` ([`Rig::enu_origin_llh`]).
     #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, deserialize_with = "three_numbers::optional")]
     pub origin_llh: Option<[f64; 3]>,
 }
 
@@ -386,6 +392,19 @@ impl Rig {
     pub fn from_toml_str(text: &str, path_for_messages: impl AsRef<Path>) -> Result<Rig> {
         let path = path_for_messages.as_ref();
         let rig: Rig = toml::from_str(text).map_err(|e| error_from_toml(&e, text, path))?;
+        // An empty file (or one of comments only) is most likely the wrong
+        // file or a failed write, not a rig of defaults.
+        if toml::de::DeTable::parse(text).is_ok_and(|doc| doc.get_ref().is_empty()) {
+            return Err(Error::Rig {
+                path: path.to_path_buf(),
+                line: 1,
+                column: 1,
+                key: None,
+                message:
+                    "the rig file is empty (no [lidar], [imu], [gnss], [time] or [output] key)"
+                        .to_owned(),
+            });
+        }
         if let Some((key, message)) = rig.first_violation() {
             let (line, column) = locate_key(text, &key);
             return Err(Error::Rig {
@@ -540,6 +559,53 @@ impl Rig {
             }
         }
         v.first
+    }
+}
+
+/// `[a, b, c]` rig values: exactly three numbers. serde's `[f64; 3]` takes
+/// the first three elements of a longer array and ignores the rest, so
+/// `lever_arm_m = [0, 0, 1.2, 5.0]` would be read as `[0, 0, 1.2]`.
+mod three_numbers {
+    use std::fmt;
+
+    use serde::Deserializer;
+    use serde::de::{Error, IgnoredAny, SeqAccess, Visitor};
+
+    struct Three;
+
+    impl<'de> Visitor<'de> for Three {
+        type Value = [f64; 3];
+
+        fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+            f.write_str("an array of exactly 3 numbers")
+        }
+
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<[f64; 3], A::Error> {
+            let mut out = [0.0; 3];
+            for (i, slot) in out.iter_mut().enumerate() {
+                *slot = seq
+                    .next_element::<f64>()?
+                    .ok_or_else(|| A::Error::invalid_length(i, &self))?;
+            }
+            let mut len = 3;
+            while seq.next_element::<IgnoredAny>()?.is_some() {
+                len += 1;
+            }
+            if len > 3 {
+                return Err(A::Error::invalid_length(len, &self));
+            }
+            Ok(out)
+        }
+    }
+
+    /// A required `[a, b, c]`.
+    pub(super) fn exactly<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
+        d.deserialize_seq(Three)
+    }
+
+    /// An optional `[a, b, c]` (the key may be absent).
+    pub(super) fn optional<'de, D: Deserializer<'de>>(d: D) -> Result<Option<[f64; 3]>, D::Error> {
+        d.deserialize_seq(Three).map(Some)
     }
 }
 

@@ -87,9 +87,20 @@ fn design_listing_parses_with_every_value() {
     assert_eq!(rig.source, None);
 }
 
+/// Issue 16: an empty rig file was read as a rig of defaults.
 #[test]
-fn empty_file_is_the_default_rig() {
-    let rig = Rig::from_toml_str("", "empty.toml").unwrap();
+fn empty_rig_file_is_accepted() {
+    for text in ["", "\n\n", "# only a comment\n"] {
+        let (line, column, key, message, shown) = rig_error(text);
+        assert_eq!((line, column, key), (1, 1, None), "{text:?}");
+        assert!(message.contains("empty"), "{message}");
+        assert!(shown.contains("rig.toml:1:1"), "{shown}");
+    }
+}
+
+#[test]
+fn a_rig_of_one_key_has_every_other_default() {
+    let rig = Rig::from_toml_str("[lidar]\nmodel = \"VLP-16\"\n", "one.toml").unwrap();
     assert_eq!(rig, Rig::default());
     assert_eq!(rig.lidar.model, LidarModel::Vlp16);
     assert_eq!((rig.lidar.min_range_m, rig.lidar.max_range_m), (0.5, 130.0));
@@ -452,4 +463,80 @@ fn mount_rotation_is_rz_ry_rx() {
             "{roll} {pitch} {yaw}"
         );
     }
+}
+
+/// Issue 16: `lever_arm_m = [0, 0, 1.2, 5.0]` was read as `[0, 0, 1.2]`
+/// (serde's `[f64; 3]` ignores extra elements), even with junk after the
+/// third number.
+#[test]
+fn extra_array_elements_are_ignored() {
+    for (text, key, line, column) in [
+        (
+            "[lidar]\nlever_arm_m = [0, 0, 1.2, 5.0]\n",
+            "lidar.lever_arm_m",
+            2,
+            15,
+        ),
+        (
+            "[lidar]\nmodel = \"VLP-16\"\nlever_arm_m = [0, 0, 1.2, \"junk\", true]\n",
+            "lidar.lever_arm_m",
+            3,
+            15,
+        ),
+        (
+            "[lidar]\nmount_rpy_deg = [0.0, 0.0, 90.0, 0.0]\n",
+            "lidar.mount_rpy_deg",
+            2,
+            17,
+        ),
+        (
+            "[imu]\nmount_rpy_deg = [0.0, 0.0, 0.0, 1.0]\n",
+            "imu.mount_rpy_deg",
+            2,
+            17,
+        ),
+        (
+            "[gnss]\nposition = \"baseline\"\nbase_llh = [50.0, 14.0, 250.0, 1.0]\n",
+            "gnss.base_llh",
+            3,
+            12,
+        ),
+        (
+            "[gnss]\nantenna_lever_arm_m = [0.0, 0.0, 1.5, 0.0]\n",
+            "gnss.antenna_lever_arm_m",
+            2,
+            23,
+        ),
+        (
+            "[output]\norigin_llh = [50.0, 14.0, 250.0, 0.0]\n",
+            "output.origin_llh",
+            2,
+            14,
+        ),
+    ] {
+        let (l, c, k, message, shown) = rig_error(text);
+        assert_eq!(
+            (l, c, k.as_deref()),
+            (line, column, Some(key)),
+            "{text}: {shown}"
+        );
+        assert!(message.contains("exactly 3 numbers"), "{message}");
+        assert!(
+            shown.contains(&format!("rig.toml:{line}:{column}")),
+            "{shown}"
+        );
+    }
+    // Too few, or a non-number among three, stay errors; exactly three numbers (integers too) are read.
+    let (_, _, k, _, _) = rig_error("[lidar]\nlever_arm_m = [0, 0]\n");
+    assert_eq!(k.as_deref(), Some("lidar.lever_arm_m"));
+    let (_, _, k, message, _) = rig_error("[lidar]\nlever_arm_m = [0, \"junk\", 1.2]\n");
+    assert_eq!(k.as_deref(), Some("lidar.lever_arm_m"));
+    assert!(message.contains("invalid type"), "{message}");
+    let rig = Rig::from_toml_str(
+        "[lidar]\nlever_arm_m = [0, 0, 1.2]\n[gnss]\nposition = \"baseline\"\nbase_llh = [50, 14, 250]\n",
+        "rig.toml",
+    )
+    .unwrap();
+    assert_eq!(rig.lidar.lever_arm_m, [0.0, 0.0, 1.2]);
+    assert_eq!(rig.gnss.base_llh, Some([50.0, 14.0, 250.0]));
 }
