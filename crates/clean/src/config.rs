@@ -241,6 +241,12 @@ impl FromStr for VoxelConfig {
             .trim()
             .parse::<f64>()
             .map_err(|_| invalid("voxel", format!("expected SIZE[:MODE], got `{s}`")))?;
+        if !(size_m.is_finite() && size_m > 0.0) {
+            return Err(invalid(
+                "voxel",
+                format!("the voxel edge must be a positive number of metres, got `{size}`"),
+            ));
+        }
         let mode = match mode {
             "first" => VoxelMode::First,
             "centroid" => VoxelMode::Centroid,
@@ -276,4 +282,20 @@ pub fn parse_interval(text: &str, name: &'static str) -> Result<(f64, f64)> {
         }
     };
     Ok((side(a, f64::MIN)?, side(b, f64::MAX)?))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Issue 16: `--voxel 0` was accepted by the parser and failed later as
+    /// a runtime error (exit 1) instead of a usage error.
+    #[test]
+    fn voxel_edge_of_zero_is_accepted() {
+        for bad in ["0", "0:centroid", "-0.1", "nan", "inf"] {
+            assert!(bad.parse::<VoxelConfig>().is_err(), "{bad}");
+        }
+        let v: VoxelConfig = "0.05:centroid".parse().unwrap();
+        assert_eq!((v.size_m, v.mode), (0.05, VoxelMode::Centroid));
+    }
 }

@@ -770,14 +770,23 @@ pub fn write_trajectory_csv(track: &PoseTrack, frame: &OutputFrame, path: &Path)
             s.fix_quality.name()
         );
     }
-    let temp = path.with_extension("csv.partial");
-    std::fs::write(&temp, text).map_err(|source| Error::Io {
-        path: temp.clone(),
-        source,
+    let temp = trajectory_partial_path(path);
+    std::fs::write(&temp, text).map_err(|source| {
+        let _ = std::fs::remove_file(&temp);
+        Error::Io {
+            path: temp.clone(),
+            source,
+        }
     })?;
     std::fs::rename(&temp, path).map_err(|source| Error::Io {
         path: path.to_owned(),
         source,
     })?;
     Ok(samples.len())
+}
+
+/// Where the trajectory CSV for `path` is written before it is renamed into
+/// place (`T.csv.partial`).
+pub fn trajectory_partial_path(path: &Path) -> std::path::PathBuf {
+    path.with_extension("csv.partial")
 }

@@ -965,11 +965,7 @@ impl CloudWriter {
         }
         raw_header.evlr = None;
 
-        let file_name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let temp = path.with_file_name(format!(".{file_name}.partial-{}", std::process::id()));
+        let temp = partial_path(path);
         let mut file = File::create(&temp).map_err(|source| Error::Io {
             path: temp.clone(),
             source,
@@ -1524,6 +1520,17 @@ fn extra_bytes_vlr(dims: &[ExtraDimension]) -> Vlr {
         description: "Extra Bytes".into(),
         data,
     }
+}
+
+/// Where a cloud for `path` is written until it is finished and renamed into
+/// place: `.NAME.partial-PID` beside it (for a caller that must remove it
+/// when the process is killed).
+pub fn partial_path(path: &Path) -> PathBuf {
+    let file_name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{file_name}.partial-{}", std::process::id()))
 }
 
 #[cfg(test)]

@@ -507,16 +507,9 @@ impl Rig {
         );
         v.lever_arm("gnss.antenna_lever_arm_m", g.antenna_lever_arm_m);
         let t = &self.time;
-        v.check(
-            "time.leap_seconds",
-            (0..=100).contains(&t.leap_seconds),
-            || {
-                format!(
-                    "must be GPS − UTC in seconds, 0..=100 (18 since 2017), got {}",
-                    t.leap_seconds
-                )
-            },
-        );
+        if let Err(message) = check_leap_seconds(t.leap_seconds) {
+            v.check("time.leap_seconds", false, || message);
+        }
         for (key, value) in [
             ("time.lidar_offset_s", t.lidar_offset_s),
             ("time.imu_offset_s", t.imu_offset_s),
@@ -606,6 +599,18 @@ mod three_numbers {
     /// An optional `[a, b, c]` (the key may be absent).
     pub(super) fn optional<'de, D: Deserializer<'de>>(d: D) -> Result<Option<[f64; 3]>, D::Error> {
         d.deserialize_seq(Three).map(Some)
+    }
+}
+
+/// GPS − UTC in seconds as the rig accepts it (`time.leap_seconds`, and
+/// the same value given elsewhere): 0..=100; the reason otherwise.
+pub fn check_leap_seconds(leap_seconds: i32) -> std::result::Result<(), String> {
+    if (0..=100).contains(&leap_seconds) {
+        Ok(())
+    } else {
+        Err(format!(
+            "must be GPS − UTC in seconds, 0..=100 (18 since 2017), got {leap_seconds}"
+        ))
     }
 }
 

@@ -153,16 +153,23 @@ impl RgbImage {
             message: e.to_string(),
         };
         let file = std::fs::File::create(&tmp).map_err(io)?;
-        let mut encoder = png::Encoder::new(BufWriter::new(file), self.width, self.height);
-        encoder.set_color(png::ColorType::Rgb);
-        encoder.set_depth(png::BitDepth::Eight);
-        let mut writer = encoder.write_header().map_err(png_err)?;
-        writer.write_image_data(&self.pixels).map_err(png_err)?;
-        writer.finish().map_err(png_err)?;
-        std::fs::rename(&tmp, path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })
+        let written = (|| {
+            let mut encoder = png::Encoder::new(BufWriter::new(file), self.width, self.height);
+            encoder.set_color(png::ColorType::Rgb);
+            encoder.set_depth(png::BitDepth::Eight);
+            let mut writer = encoder.write_header().map_err(png_err)?;
+            writer.write_image_data(&self.pixels).map_err(png_err)?;
+            writer.finish().map_err(png_err)?;
+            std::fs::rename(&tmp, path).map_err(|source| Error::Io {
+                path: path.to_path_buf(),
+                source,
+            })
+        })();
+        if written.is_err() {
+            // A full disk must not leave `q.png.tmp` behind.
+            let _ = std::fs::remove_file(&tmp);
+        }
+        written
     }
 }
 
