@@ -224,6 +224,16 @@ fn scan_lidar(
 
 pub fn run(args: ConvertArgs) -> Result<()> {
     let started = Instant::now();
+    crate::files::FileRoles::new()
+        .input(&args.rig)
+        .input_opt(args.session.as_ref())
+        .input_opt(args.lidar.as_ref())
+        .input_opt(args.imu.as_ref())
+        .input_opt(args.gnss.as_ref())
+        .output(&args.output)
+        .output_opt(args.trajectory_out.as_ref())
+        .check()?;
+    crate::files::require_cloud_extension(&args.output)?;
     let rig = Rig::load(&args.rig)?;
     let calibration = match rig.calibration_path(&args.rig) {
         Some(path) => {
@@ -368,39 +378,58 @@ where
     E: std::error::Error + Send + Sync + 'static,
 {
     let filter_config = args.filters.config()?;
-    let unfiltered = filter_config.as_ref().map(|_| {
-        let mut name = args.output.file_name().unwrap_or_default().to_os_string();
-        name.push(".unfiltered.");
-        name.push(args.output.extension().unwrap_or_default());
-        args.output.with_file_name(name)
+    // The unfiltered cloud: a name of our own (never a user's file), removed
+    // on every exit path; the writers' partial files too, on signals.
+    let unfiltered = filter_config
+        .as_ref()
+        .map(|_| crate::files::Temporary::beside(&args.output, "unfiltered"));
+    let target = unfiltered
+        .as_ref()
+        .map_or(args.output.as_path(), |t| t.path());
+    let _partials = [
+        crate::files::Temporary::register_if_absent(georef::las_output::partial_path(target)),
+        crate::files::Temporary::register_if_absent(georef::las_output::partial_path(&args.output)),
+    ];
+    let _trajectory_partial = args.trajectory_out.as_deref().map(|t| {
+        crate::files::Temporary::register_if_absent(georef::convert::trajectory_partial_path(t))
     });
     let bar = bytes_bar(
         input.bytes().len() as u64,
         args.quiet || args.json,
         "convert",
     );
-    let summary = convert(unfiltered.as_deref().unwrap_or(&args.output), &|done| {
+    let summary = convert(target, &|done| {
         bar.set_position(done);
         input.release_before(done.saturating_sub(16 << 20));
     })
     .with_context(|| {
+        // Say which outputs exist (a trajectory may fail after the cloud).
+        let written: Vec<String> = std::iter::once(args.output.as_path())
+            .chain(args.trajectory_out.as_deref())
+            .filter(|p| p.exists())
+            .map(|p| p.display().to_string())
+            .collect();
+        let written = if written.is_empty() {
+            "no output written".to_owned()
+        } else {
+            format!("written: {}", written.join(", "))
+        };
         format!(
-            "converting {} into {}",
+            "converting {} into {} ({written})",
             lidar_path.display(),
             args.output.display()
         )
     })?;
     bar.finish_and_clear();
     let filtered = match (&filter_config, &unfiltered) {
-        (Some(config), Some(path)) => {
+        (Some(config), Some(unfiltered)) => {
             let result = crate::filter::run_filters(
-                path,
+                unfiltered.path(),
                 &args.output,
                 config,
                 &args.filters.tiles(),
                 args.quiet || args.json,
             );
-            let _ = std::fs::remove_file(path);
             Some((config, result?))
         }
         _ => None,

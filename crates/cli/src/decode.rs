@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use georef::capture_scan::scan_capture_with_progress;
 use georef::ibeo_cloud::{
@@ -88,8 +88,25 @@ pub struct DecodeArgs {
 pub fn run(args: DecodeArgs) -> Result<()> {
     let started = Instant::now();
     if !(args.min_range >= 0.0 && args.max_range > args.min_range) {
-        bail!("--min-range must be ≥ 0 and below --max-range");
+        return Err(crate::files::usage(
+            "--min-range must be ≥ 0 and below --max-range",
+        ));
     }
+    if let Some(leap) = args.leap_seconds
+        && let Err(message) = georef::rig::check_leap_seconds(leap)
+    {
+        return Err(crate::files::usage(format!(
+            "--leap-seconds {leap}: {message}"
+        )));
+    }
+    crate::files::FileRoles::new()
+        .input(&args.input)
+        .input_opt(args.calibration.as_ref())
+        .output(&args.output)
+        .check()?;
+    crate::files::require_cloud_extension(&args.output)?;
+    let _partial =
+        crate::files::Temporary::register_if_absent(georef::las_output::partial_path(&args.output));
     let input = InputBytes::open(&args.input)?;
     let bytes = input.bytes();
     let ibeo_options = IbeoInputOptions {
@@ -113,7 +130,12 @@ pub fn run(args: DecodeArgs) -> Result<()> {
     {
         return run_ibeo(&args, &input, container, started);
     }
-    let model = args.model.as_deref().map(Model::from_name).transpose()?;
+    let model = args
+        .model
+        .as_deref()
+        .map(Model::from_name)
+        .transpose()
+        .map_err(|e| crate::files::usage(format!("--model: {e}")))?;
     let calibration = match &args.calibration {
         Some(path) => {
             let text = std::fs::read_to_string(path)

@@ -242,6 +242,13 @@ pub fn print_summary(s: &FilterSummary, config: &FilterConfig) {
 
 pub fn run(args: FilterCommandArgs) -> Result<()> {
     let started = Instant::now();
+    crate::files::FileRoles::new()
+        .input(&args.input)
+        .output(&args.output)
+        .check()?;
+    crate::files::require_cloud_extension(&args.output)?;
+    let _partial =
+        crate::files::Temporary::register_if_absent(georef::las_output::partial_path(&args.output));
     let Some(config) = args.filters.config()? else {
         bail!(
             "no filter given (--sor, --radius, --ghosts, --voxel, --range, --intensity, --time, --class)"

@@ -7,6 +7,7 @@ mod compare;
 mod convert;
 mod convert_ibeo;
 mod decode;
+mod files;
 mod filter;
 mod info;
 mod input;
@@ -70,6 +71,13 @@ fn main() -> ExitCode {
             };
         }
     };
+    // `record` and `replay` stop cleanly on SIGINT/SIGTERM themselves;
+    // every other command removes its temporary files and exits.
+    if !matches!(cli.command, Command::Record(_) | Command::Replay(_))
+        && let Err(e) = files::remove_temporaries_on_signals()
+    {
+        eprintln!("warning: no clean-up on signals: {e:#}");
+    }
     let result = match cli.command {
         Command::Decode(args) => decode::run(args),
         Command::Info(args) => info::run(args),
@@ -87,7 +95,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(1)
+            ExitCode::from(if files::is_usage_error(&e) { 2 } else { 1 })
         }
     }
 }

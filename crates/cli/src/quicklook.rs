@@ -38,6 +38,18 @@ pub struct QuicklookArgs {
 
 pub fn run(args: QuicklookArgs) -> Result<()> {
     let start = Instant::now();
+    crate::files::FileRoles::new()
+        .input(&args.cloud)
+        .input_opt(args.trajectory.as_ref())
+        .output(&args.output)
+        .check()?;
+    crate::files::require_extension(&args.output, "quicklook image", &["png"])?;
+    if args.width == 0 {
+        return Err(crate::files::usage("--width must be at least 1 pixel"));
+    }
+    let mut png_partial = args.output.as_os_str().to_owned();
+    png_partial.push(".tmp");
+    let _partial = crate::files::Temporary::register_if_absent(png_partial.into());
     let trajectory = match &args.trajectory {
         Some(path) => {
             let frame = CloudReader::open(&args.cloud)

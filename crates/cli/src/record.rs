@@ -624,6 +624,21 @@ fn fix_of(stream: &SessionStream, data: &[u8]) -> Option<FixQuality> {
 }
 
 pub fn run(args: RecordArgs) -> Result<()> {
+    if let Some(d) = args.duration
+        && !(d.is_finite() && d > 0.0)
+    {
+        return Err(crate::files::usage(
+            "--duration must be a positive number of seconds",
+        ));
+    }
+    crate::files::FileRoles::new()
+        .input(&args.rig)
+        .output(&args.output)
+        .output_opt(args.georef.as_ref())
+        .check()?;
+    if let Some(georef) = &args.georef {
+        crate::files::require_cloud_extension(georef)?;
+    }
     let rig_text = std::fs::read_to_string(&args.rig)
         .with_context(|| format!("cannot read {}", args.rig.display()))?;
     let rig = Rig::from_toml_str(&rig_text, &args.rig)?;
@@ -650,6 +665,11 @@ pub fn run(args: RecordArgs) -> Result<()> {
         finished: Vec::new(),
     };
     let mut current = Some(files.open()?);
+    // Until every source has started, the new file is a temporary: a record
+    // that fails to start (port in use, no serial device) leaves nothing.
+    let starting = current
+        .as_ref()
+        .map(|f| crate::files::Temporary::register(f.partial.clone()));
     let mut live = match &args.georef {
         Some(out) => {
             if files.rotating {
@@ -673,6 +693,9 @@ pub fn run(args: RecordArgs) -> Result<()> {
         );
     }
     drop(sender);
+    if let Some(file) = starting {
+        file.keep();
+    }
     let listening: Vec<Value> = running
         .iter()
         .map(|r| json!({"source": r.source.name, "endpoint": format!("{:?}", r.source.endpoint), "local_addr": r.local_addr.map(|a| a.to_string())}))

@@ -48,6 +48,22 @@ pub struct SimulateArgs {
     pub json: bool,
 }
 
+/// The files `simulate` writes into its output directory.
+const SIMULATED_FILES: [&str; 12] = [
+    "lidar.pcap",
+    "imu.mip",
+    "gnss.sbp",
+    "session.mcap",
+    "rig.toml",
+    "truth.toml",
+    "truth.sbet",
+    "truth_points.bin",
+    "scene.toml",
+    "lidar.idc",
+    "rig_lux.toml",
+    "truth_points_lux.bin",
+];
+
 pub fn run(args: SimulateArgs) -> Result<()> {
     if args.study {
         return run_study(&args);
@@ -59,6 +75,14 @@ pub fn run(args: SimulateArgs) -> Result<()> {
         anyhow::bail!("--report and --quick go with --study or --compare-lidars");
     }
     let scene_path = args.scene.clone().context("give a scene file")?;
+    let mut roles = crate::files::FileRoles::new().input(&scene_path);
+    for name in SIMULATED_FILES {
+        roles = roles.output(args.output.join(name));
+    }
+    roles.check()?;
+    // A directory made here is removed again if the simulation fails.
+    let made_dir =
+        (!args.output.exists()).then(|| crate::files::Temporary::register(args.output.clone()));
     let mut scene = ::simulate::Scene::load(&scene_path)
         .with_context(|| format!("{}", scene_path.display()))?;
     if let Some(seed) = args.seed {
@@ -75,6 +99,9 @@ pub fn run(args: SimulateArgs) -> Result<()> {
     let summary = simulation
         .run(&args.output)
         .with_context(|| format!("simulating into {}", args.output.display()))?;
+    if let Some(dir) = made_dir {
+        dir.keep();
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
         return Ok(());
