@@ -145,6 +145,16 @@ fn scan_lidar(
 pub fn run(args: ConvertArgs) -> Result<()> {
     let started = Instant::now();
     let settings = args.settings()?;
+    crate::files::FileRoles::new()
+        .input(&args.rig)
+        .input_opt(args.session.as_ref())
+        .input_opt(args.lidar.as_ref())
+        .input_opt(args.imu.as_ref())
+        .input_opt(args.gnss.as_ref())
+        .output(&args.output)
+        .output_opt(args.trajectory_out.as_ref())
+        .check()?;
+    crate::files::require_cloud_extension(&args.output)?;
     let rig = Rig::load(&args.rig)?;
     let calibration = match rig.calibration_path(&args.rig) {
         Some(path) => {

@@ -66,29 +66,53 @@ where
     E: std::error::Error + Send + Sync + 'static,
 {
     let output = &settings.output;
-    let unfiltered = settings.filters.as_ref().map(|_| {
-        let mut name = output.file_name().unwrap_or_default().to_os_string();
-        name.push(".unfiltered.");
-        name.push(output.extension().unwrap_or_default());
-        output.with_file_name(name)
+    // The unfiltered cloud: a name of our own (never a user's file), removed
+    // on every exit path; the writers' partial files too, on signals.
+    let unfiltered = settings
+        .filters
+        .as_ref()
+        .map(|_| crate::files::Temporary::beside(output, "unfiltered"));
+    let target = unfiltered.as_ref().map_or(output.as_path(), |t| t.path());
+    let _partials = [
+        crate::files::Temporary::register_if_absent(georef::las_output::partial_path(target)),
+        crate::files::Temporary::register_if_absent(georef::las_output::partial_path(output)),
+    ];
+    let _trajectory_partial = settings.trajectory_out.as_deref().map(|t| {
+        crate::files::Temporary::register_if_absent(georef::convert::trajectory_partial_path(t))
     });
     let bar = bytes_bar(input.bytes().len() as u64, settings.quiet, "convert");
-    let summary = convert(unfiltered.as_deref().unwrap_or(output), &|done| {
+    let summary = convert(target, &|done| {
         bar.set_position(done);
         input.release_before(done.saturating_sub(16 << 20));
     })
     .with_context(|| {
+        // Say which outputs exist (a trajectory may fail after the cloud).
+        let written: Vec<String> = std::iter::once(output.as_path())
+            .chain(settings.trajectory_out.as_deref())
+            .filter(|p| p.exists())
+            .map(|p| p.display().to_string())
+            .collect();
+        let written = if written.is_empty() {
+            "no output written".to_owned()
+        } else {
+            format!("written: {}", written.join(", "))
+        };
         format!(
-            "converting {} into {}",
+            "converting {} into {} ({written})",
             lidar_path.display(),
             output.display()
         )
     })?;
     bar.finish_and_clear();
     let filtered = match (&settings.filters, &unfiltered) {
-        (Some(config), Some(path)) => {
-            let result = run_filters(path, output, config, &settings.tiles, settings.quiet);
-            let _ = std::fs::remove_file(path);
+        (Some(config), Some(unfiltered)) => {
+            let result = run_filters(
+                unfiltered.path(),
+                output,
+                config,
+                &settings.tiles,
+                settings.quiet,
+            );
             Some((config, result?))
         }
         _ => None,
