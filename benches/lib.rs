@@ -2,7 +2,8 @@
 //! workloads several of them share live here.
 #![deny(unsafe_code, missing_docs)]
 
-use georef::las_output::{CloudOptions, CloudPoints, PackedSlab, RecordPacker};
+use las_io::packer::{CloudPoints, PackedSlab, RecordPacker};
+use las_io::writer::CloudOptions;
 
 /// A VLP-16-like sweep of `points` points in slabs of `slab` points: 16
 /// rings, the rotor turning at 10 Hz, ranges of 5–40 m on a slowly varying

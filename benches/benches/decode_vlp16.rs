@@ -6,15 +6,17 @@
 //!   `PointBatch`: one thread, and rayon over chunks of 256 packets (as
 //!   `georef::sensor_cloud` does), on vlp16_dual.pcap and hdl32e_gprmc.pcap;
 //!   plus the azimuth-fit window sweep 1 / 5 / 9 packets.
-//! - `las_write/*`: `georef::las_output::CloudWriter` writing the decoded
+//! - `las_write/*`: `las_io::writer::CloudWriter` writing the decoded
 //!   points of hdl32e_gprmc.pcap to a temporary LAS and LAZ file.
 //!
 //! Run: `cargo bench -p lidar-georef-benches --bench decode_vlp16`.
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use georef::las_output::{AZIMUTH, CloudOptions, CloudPoints, CloudWriter, LasTime, RANGE, RING};
 use georef::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
+use las_io::extra_bytes::{AZIMUTH, RANGE, RING};
+use las_io::packer::CloudPoints;
+use las_io::writer::{CloudOptions, CloudWriter, LasTime};
 use rayon::prelude::*;
 use vlp16::{DataPacket, Decoder, DecoderConfig, Model, PointBatch};
 

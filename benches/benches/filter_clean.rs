@@ -12,7 +12,9 @@ use std::time::Duration;
 
 use clean::{FilterConfig, GhostConfig, StatisticalConfig, TileOptions, VoxelConfig, VoxelMode};
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use georef::las_output::{CloudOptions, CloudPoints, CloudWriter, RANGE, RING};
+use las_io::extra_bytes::{RANGE, RING};
+use las_io::packer::CloudPoints;
+use las_io::writer::{CloudOptions, CloudWriter};
 
 fn points() -> usize {
     std::env::var("FILTER_BENCH_POINTS")

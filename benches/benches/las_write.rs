@@ -1,4 +1,4 @@
-//! Points per second through `georef::las_output::CloudWriter`, end to end:
+//! Points per second through `las_io::writer::CloudWriter`, end to end:
 //! validation, scaling, packing, header statistics, (LAZ: compression) and
 //! the file itself, 1 M points per iteration in pipeline-sized slabs (256
 //! VLP-16 packets = 98 304 points), with the pipeline's extra bytes `ring`,
@@ -11,7 +11,8 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use georef::las_output::{CloudWriter, PackedSlab};
+use las_io::packer::PackedSlab;
+use las_io::writer::CloudWriter;
 use lidar_georef_benches::{pack, sweep_options, vlp16_sweep};
 
 const POINTS: usize = 1_000_000;

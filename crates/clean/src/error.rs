@@ -51,19 +51,16 @@ pub enum Error {
         name: String,
     },
     /// A temporary tile file could not be written or read.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The underlying error.
         source: std::io::Error,
     },
-    /// Reading the input cloud failed.
+    /// Reading the input cloud or writing the output cloud failed.
     #[error(transparent)]
-    Read(#[from] inspect::Error),
-    /// Writing the output cloud failed.
-    #[error(transparent)]
-    Write(#[from] georef::Error),
+    Cloud(#[from] las_io::Error),
 }
 
 /// `Result` with this crate's [`Error`].

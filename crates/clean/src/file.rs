@@ -43,12 +43,10 @@ use std::fs::File;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
-use georef::las_output::{
-    AZIMUTH, CloudOptions, CloudPoints, CloudWriter, ExtraDimension, LasTime, RANGE, RING,
-};
-use inspect::cloud::ExtraBytesField;
-use inspect::{CloudReader, Dimension};
-
+use las_io::extra_bytes::{AZIMUTH, ExtraBytesField, ExtraDimension, RANGE, RING};
+use las_io::packer::CloudPoints;
+use las_io::reader::{CloudReader, Dimension};
+use las_io::writer::{CloudOptions, CloudWriter, LasTime};
 use rayon::prelude::*;
 
 use crate::cell_grid::CellGrid;
@@ -63,6 +61,9 @@ use crate::voxel::{VoxelPick, decimate, voxel_key, voxel_runs};
 
 /// Points per slab read from the input.
 pub const SLAB_POINTS: usize = 262_144;
+
+/// Verdicts reserved before the first point is read, at most.
+const VERDICTS_RESERVED_MAX: u64 = 1 << 26;
 
 /// How the cloud is cut into tiles.
 #[derive(Debug, Clone, PartialEq)]
@@ -589,7 +590,10 @@ pub fn classify_file(
         slots: Vec::new(),
         last: [None; 2],
     };
-    let mut verdicts: Vec<Verdict> = Vec::with_capacity(usize::try_from(info.points).unwrap_or(0));
+    // One verdict per point read; the header's count reserves at most
+    // VERDICTS_RESERVED_MAX ahead (a LAZ's count is not bounded by its bytes).
+    let reserved = info.points.min(VERDICTS_RESERVED_MAX);
+    let mut verdicts: Vec<Verdict> = Vec::with_capacity(usize::try_from(reserved).unwrap_or(0));
     let mut ghost_stream = config.ghosts.map(GhostStream::new);
     let mut ghosts: Vec<u64> = Vec::new();
     let mut index = 0u64;

@@ -7,7 +7,9 @@ use clean::{
     FilterConfig, GhostConfig, NoiseAction, PointColumns, RadiusConfig, StatisticalConfig,
     TileOptions, Verdict, VoxelConfig, VoxelMode, classify_file, filter_file, filter_points,
 };
-use georef::las_output::{CloudOptions, CloudPoints, CloudWriter, RANGE, RING};
+use las_io::extra_bytes::{RANGE, RING};
+use las_io::packer::CloudPoints;
+use las_io::writer::{CloudOptions, CloudWriter};
 
 /// A deterministic pseudo-random sequence in [0, 1).
 struct Lcg(u64);

@@ -7,10 +7,8 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use inspect::cloud::read_points;
-use inspect::{
-    Alignment, CloudFrame, CloudReader, CompareOptions, DistanceReport, IcpOptions, PointTree,
-};
+use inspect::{Alignment, CompareOptions, DistanceReport, IcpOptions, PointTree};
+use las_io::reader::{CloudFrame, CloudReader, read_points};
 use serde_json::{Value, json};
 
 #[derive(Debug, Args)]
@@ -48,11 +46,8 @@ pub struct CompareArgs {
 }
 
 fn frame_of(path: &Path) -> Result<CloudFrame> {
-    Ok(CloudReader::open(path)
-        .with_context(|| format!("{}", path.display()))?
-        .info()
-        .frame
-        .clone())
+    // The cloud's errors name the file (and the byte offset or record).
+    Ok(CloudReader::open(path)?.info().frame.clone())
 }
 
 pub fn run(args: CompareArgs) -> Result<()> {
@@ -123,13 +118,12 @@ pub fn run(args: CompareArgs) -> Result<()> {
                 frame_b.describe()
             ));
         }
-        let points = read_points(b, None).with_context(|| format!("{}", b.display()))?;
+        let points = read_points(b, None)?;
         let tree = PointTree::new(points).with_context(|| format!("{}", b.display()))?;
         out["mode"] = json!("cloud-to-cloud");
         out["b"] = json!(b.display().to_string());
         if args.align {
-            let sample = read_points(&args.a, Some(args.align_samples.max(3)))
-                .with_context(|| format!("{}", args.a.display()))?;
+            let sample = read_points(&args.a, Some(args.align_samples.max(3)))?;
             let icp = IcpOptions {
                 trim_distance_m: args.align_trim,
                 ..IcpOptions::default()

@@ -149,10 +149,8 @@ pub fn run_filters(
     tiles: &TileOptions,
     quiet: bool,
 ) -> Result<FilterSummary> {
-    let points = inspect::CloudReader::open(input)
-        .with_context(|| format!("{}", input.display()))?
-        .info()
-        .points;
+    // The cloud's errors name the file (and the byte offset or record).
+    let points = las_io::reader::CloudReader::open(input)?.info().points;
     // Read, then write: two passes over the points.
     let bar = count_bar(points.saturating_mul(2), quiet, "filter");
     let outcome = clean::filter_file(input, output, config, tiles, &|stage, done| match stage {

@@ -7,7 +7,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use inspect::quicklook::read_trajectory_csv;
-use inspect::{CloudFrame, CloudReader, Colouring, QuicklookOptions};
+use inspect::{Colouring, QuicklookOptions};
+use las_io::reader::{CloudFrame, CloudReader};
 use serde_json::json;
 
 #[derive(Debug, Args)]
@@ -40,11 +41,7 @@ pub fn run(args: QuicklookArgs) -> Result<()> {
     let start = Instant::now();
     let trajectory = match &args.trajectory {
         Some(path) => {
-            let frame = CloudReader::open(&args.cloud)
-                .with_context(|| format!("{}", args.cloud.display()))?
-                .info()
-                .frame
-                .clone();
+            let frame = CloudReader::open(&args.cloud)?.info().frame.clone();
             if let CloudFrame::Other { name } = &frame {
                 bail!(
                     "{}: the trajectory's east_m/north_m are ENU metres but {} is in {name}",
@@ -63,8 +60,8 @@ pub fn run(args: QuicklookArgs) -> Result<()> {
         trajectory,
         ..QuicklookOptions::default()
     };
-    let q = inspect::render_quicklook(&args.cloud, &options)
-        .with_context(|| format!("{}", args.cloud.display()))?;
+    // Its errors name the cloud (and the byte offset or record).
+    let q = inspect::render_quicklook(&args.cloud, &options)?;
     q.image
         .write_png(&args.output)
         .with_context(|| format!("{}", args.output.display()))?;

@@ -27,9 +27,6 @@ use crate::capture_scan::CaptureScan;
 use crate::clock_sync::SyncConfig;
 use crate::error::{Error, Result};
 use crate::geodesy::{Geodetic, LocalTangentPlane, UtmZone, ZoneRule};
-use crate::las_output::{
-    CloudOptions, CloudSummary, FORMAT6_RECORD_LEN, LasTime, PackedSlab, RecordPacker,
-};
 use crate::navigation::Navigation;
 use crate::pipeline::{self, BatchColumns, ExtraLayout, PacketClock, PointStage, StageDrops};
 use crate::rig::{ClockSource, LidarModel, OutputCrs, Rig};
@@ -42,6 +39,8 @@ use crate::trajectory::{
     TrackStats,
 };
 use crate::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
+use las_io::packer::{FORMAT6_RECORD_LEN, PackedSlab, RecordPacker};
+use las_io::writer::{CloudOptions, CloudSummary, LasTime};
 use sensors::records::{AttitudeSample, PositionFix};
 
 /// Stage drop index: no pose, outside the trajectory.

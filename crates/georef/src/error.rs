@@ -64,31 +64,9 @@ pub enum Error {
         /// The valid domain, in words (e.g. `[-90, 90]`).
         valid: &'static str,
     },
-    /// The LAS/LAZ library failed while writing or reading a cloud.
-    #[error("{}: LAS", path.display())]
-    Las {
-        /// The cloud file.
-        path: PathBuf,
-        /// The library's error.
-        #[source]
-        source: las::Error,
-    },
-    /// A point's coordinate cannot be stored with the file's scale and offset.
-    #[error(
-        "point {index}: {axis} = {value} does not fit the LAS scale {scale} and offset {offset}"
-    )]
-    CoordinateOutOfRange {
-        /// Index of the point in the output.
-        index: u64,
-        /// `x`, `y` or `z`.
-        axis: &'static str,
-        /// The coordinate, metres.
-        value: f64,
-        /// The file's scale on that axis.
-        scale: f64,
-        /// The file's offset on that axis.
-        offset: f64,
-    },
+    /// A cloud could not be written (or read back).
+    #[error(transparent)]
+    Cloud(#[from] las_io::Error),
     /// A container or device stream could not be read.
     #[error(transparent)]
     Sensors(#[from] sensors::Error),

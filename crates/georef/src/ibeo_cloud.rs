@@ -19,9 +19,9 @@ use crate::error::{Error, Result};
 use crate::ibeo_input::{
     IbeoContainer, IbeoInputCounts, IbeoInputOptions, MessagePlace, for_each_message,
 };
-use crate::las_output::{
-    CloudOptions, CloudPoints, CloudSummary, CloudWriter, ECHO, ECHO_WIDTH, LAYER, LasTime,
-};
+use las_io::extra_bytes::{ECHO, ECHO_WIDTH, LAYER};
+use las_io::packer::CloudPoints;
+use las_io::writer::{CloudOptions, CloudSummary, CloudWriter, LasTime};
 
 /// ASPRS class for noise (LAS 1.4 class 7, "low point (noise)").
 pub const CLASS_NOISE: u8 = 7;
@@ -214,7 +214,7 @@ pub fn decode_ibeo_to_cloud(
         }
         batch.clear();
         labelled.clear();
-        writer.write(&cloud)
+        Ok(writer.write(&cloud)?)
     };
     let input = for_each_message(bytes, container, options.input, progress, |m, place, _| {
         if write_error.is_some() || m.data_type() != data_type::SCAN {

@@ -41,15 +41,14 @@ use crate::error::{Error, Result};
 use crate::geodesy::{Geodetic, LocalTangentPlane};
 use crate::ibeo_cloud::{BadMessage, CLASS_GROUND, CLASS_NOISE};
 use crate::ibeo_input::{IbeoContainer, IbeoInputCounts, IbeoInputOptions, for_each_message};
-use crate::las_output::{
-    CloudOptions, CloudSummary, CloudWriter, ECHO, ECHO_WIDTH, FORMAT6_RECORD_LEN, LAYER, LasTime,
-    PackedSlab, PointFields, RecordPacker,
-};
 use crate::navigation::Navigation;
 use crate::pipeline::{ExtraLayout, PointStage, StageDrops};
 use crate::rig::{ClockSource, Rig};
 use crate::time_sync::StreamClock;
 use crate::trajectory::{OrientationInterp, PoseTrack, PositionInterp, TrackConfig, TrackStats};
+use las_io::extra_bytes::{ECHO, ECHO_WIDTH, LAYER};
+use las_io::packer::{FORMAT6_RECORD_LEN, PackedSlab, PointFields, RecordPacker};
+use las_io::writer::{CloudOptions, CloudSummary, CloudWriter, LasTime};
 
 /// Scans gathered before they are georeferenced in parallel.
 pub const CHUNK_SCANS: usize = 64;

@@ -1,5 +1,5 @@
 //! Georeferencing: time mapping, trajectories, frames, geodesy, the rig
-//! file, the pipeline and LAS/LAZ output.
+//! file and the pipeline; clouds are written with [`las_io`].
 #![deny(unsafe_code, missing_docs)]
 
 pub mod capture_scan;
@@ -11,7 +11,6 @@ pub mod heading_calibration;
 pub mod ibeo_cloud;
 pub mod ibeo_convert;
 pub mod ibeo_input;
-pub mod las_output;
 pub mod live;
 pub mod navigation;
 pub mod pipeline;
@@ -22,3 +21,4 @@ pub mod trajectory;
 pub mod velodyne_input;
 
 pub use error::{Error, Result};
+pub use las_io;

@@ -19,12 +19,10 @@ use vlp16::packet::DATA_PACKET_SIZE;
 use vlp16::{DataPacket, DecodeCounts, Decoder, PointBatch};
 
 use crate::error::{Error, Result};
-use crate::las_output::{
-    CloudOptions, CloudSummary, CloudWriter, FORMAT6_RECORD_LEN, PackedSlab, PointFields,
-    RecordPacker,
-};
 use crate::time_sync::MappedPacketClock;
 use crate::velodyne_input::{InputOptions, PayloadKind, VelodynePayload, for_each_payload};
+use las_io::packer::{FORMAT6_RECORD_LEN, PackedSlab, PointFields, RecordPacker};
+use las_io::writer::{CloudOptions, CloudSummary, CloudWriter};
 
 /// Packets decoded per parallel task (the slabs' boundaries: the cloud does
 /// not depend on them, but they stay fixed so that runs are reproducible).
@@ -292,7 +290,7 @@ fn writer_stopped() -> Error {
 /// live): task boundaries count packets.
 ///
 /// ```
-/// use georef::las_output::CloudOptions;
+/// use las_io::writer::CloudOptions;
 /// use georef::pipeline::{PacketClock, PacketPipeline, SensorFrame};
 /// use georef::velodyne_input::{PayloadKind, VelodynePayload};
 /// use vlp16::{Decoder, DecoderConfig, Model};
@@ -402,7 +400,7 @@ impl<S: PointStage + 'static> PacketPipeline<S> {
                     }
                 }
                 if complete.load(Ordering::Acquire) && waiting.is_empty() {
-                    writer.finish()
+                    Ok(writer.finish()?)
                 } else {
                     drop(writer);
                     Err(Error::NoData(
@@ -873,8 +871,8 @@ pub enum ExtraLayout {
 
 impl ExtraLayout {
     /// The dimensions, for the cloud's Extra Bytes VLR.
-    pub fn dimensions(self) -> Vec<crate::las_output::ExtraDimension> {
-        use crate::las_output::{AZIMUTH, RANGE, RING};
+    pub fn dimensions(self) -> Vec<las_io::extra_bytes::ExtraDimension> {
+        use las_io::extra_bytes::{AZIMUTH, RANGE, RING};
         match self {
             ExtraLayout::RingAzimuthRange => vec![RING, AZIMUTH, RANGE],
             ExtraLayout::RingRange => vec![RING, RANGE],
@@ -1438,7 +1436,7 @@ mod tests {
             |_| None,
         )
         .unwrap_err();
-        let Error::CoordinateOutOfRange { index, axis, .. } = e else {
+        let Error::Cloud(las_io::Error::CoordinateOutOfRange { index, axis, .. }) = e else {
             panic!("{e}");
         };
         assert_eq!(axis, "x");

@@ -7,9 +7,10 @@ use vlp16::{Calibration, DecodeCounts, Decoder, DecoderConfig, Model};
 
 use crate::capture_scan::CaptureScan;
 use crate::error::{Error, Result};
-use crate::las_output::{AZIMUTH, CloudOptions, CloudSummary, LasTime, RANGE, RING};
 use crate::pipeline::{self, SensorFrame};
 use crate::velodyne_input::InputOptions;
+use las_io::extra_bytes::{AZIMUTH, RANGE, RING};
+use las_io::writer::{CloudOptions, CloudSummary, LasTime};
 
 /// How a capture is decoded.
 #[derive(Debug, Clone, Default)]

@@ -7,11 +7,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use rayon::prelude::*;
 
-use crate::cloud::{CloudReader, DEFAULT_SLAB_POINTS, stride_for};
 use crate::error::{Error, Result};
 use crate::icp::RigidTransform;
 use crate::nearest::PointTree;
 use crate::stats::{DistanceAccumulator, DistanceReport};
+use las_io::reader::{CloudReader, DEFAULT_SLAB_POINTS, stride_for};
 
 /// How to measure.
 #[derive(Debug, Clone, PartialEq)]

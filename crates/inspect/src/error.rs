@@ -7,21 +7,16 @@ use std::path::PathBuf;
 #[non_exhaustive]
 pub enum Error {
     /// A file could not be opened, read or written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         /// The file.
         path: PathBuf,
         /// The underlying error.
         source: std::io::Error,
     },
-    /// The `las` crate rejected a cloud file.
-    #[error("{}: {source}", path.display())]
-    Las {
-        /// The cloud file.
-        path: PathBuf,
-        /// The underlying error.
-        source: Box<las::Error>,
-    },
+    /// A cloud file could not be read.
+    #[error(transparent)]
+    Cloud(#[from] las_io::Error),
     /// A cloud holds no points (nothing to measure or draw).
     #[error("{}: the cloud has no points", path.display())]
     EmptyCloud {
@@ -37,26 +32,6 @@ pub enum Error {
         points: u64,
         /// The largest supported count.
         max: u64,
-    },
-    /// A dimension asked for by name is not in the cloud.
-    #[error("{}: no dimension `{name}` (have: {available})", path.display())]
-    UnknownDimension {
-        /// The cloud file.
-        path: PathBuf,
-        /// The name asked for.
-        name: String,
-        /// The dimensions the cloud has, comma separated.
-        available: String,
-    },
-    /// The Extra Bytes VLR is malformed.
-    #[error("{}: extra bytes descriptor {index}: {message}", path.display())]
-    ExtraBytes {
-        /// The cloud file.
-        path: PathBuf,
-        /// Index of the descriptor in the VLR.
-        index: usize,
-        /// What is wrong.
-        message: String,
     },
     /// A trajectory CSV line could not be read.
     #[error("{}: line {line}: {message}", path.display())]

@@ -4,7 +4,8 @@
 //! `lidar-georef quicklook` print and draw.
 //!
 //! Every coordinate is f64 metres in the cloud's own frame (ENU, UTM or
-//! ECEF, whatever the LAS file holds); clouds are streamed in slabs so that
+//! ECEF, whatever the LAS file holds); clouds are streamed in slabs
+//! (`las_io::reader::CloudReader`) so that
 //! memory stays bounded by the reference cloud's k-d tree (compare) or by
 //! the raster (quicklook).
 //!
@@ -26,7 +27,6 @@
 #![deny(unsafe_code, missing_docs)]
 
 pub mod chart;
-pub mod cloud;
 pub mod colormap;
 pub mod compare;
 mod error;
@@ -36,7 +36,6 @@ pub mod nearest;
 pub mod quicklook;
 pub mod stats;
 
-pub use cloud::{CloudFrame, CloudInfo, CloudReader, Dimension};
 pub use compare::{CompareOptions, cloud_to_cloud, cloud_to_surface};
 pub use error::{Error, Result};
 pub use icp::{Alignment, IcpOptions, RigidTransform, align};

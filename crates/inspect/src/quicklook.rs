@@ -8,10 +8,10 @@
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
-use crate::cloud::{CloudReader, DEFAULT_SLAB_POINTS, Dimension};
 use crate::colormap::viridis;
 use crate::error::{Error, Result};
 use crate::font;
+use las_io::reader::{CloudReader, DEFAULT_SLAB_POINTS, Dimension};
 
 /// Empty pixels and margins.
 pub const BACKGROUND: [u8; 3] = [18, 18, 22];
@@ -40,7 +40,7 @@ pub enum Colouring {
     Ring,
     /// Mean return number.
     Return,
-    /// Mean of a dimension by name (see [`CloudReader::dimension`]).
+    /// Mean of a dimension by name (see [`CloudReader::dimension`](las_io::reader::CloudReader::dimension)).
     Dimension(String),
 }
 

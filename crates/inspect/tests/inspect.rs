@@ -395,7 +395,7 @@ fn named_extra_bytes_are_read_by_their_descriptors() {
     }
     writer.close().unwrap();
 
-    let reader = inspect::CloudReader::open(&path).unwrap();
+    let reader = las_io::reader::CloudReader::open(&path).unwrap();
     let names: Vec<&str> = reader
         .info()
         .extra
@@ -405,7 +405,7 @@ fn named_extra_bytes_are_read_by_their_descriptors() {
     assert_eq!(names, ["ring", "range", "temperature"]);
     let (mut xyz, mut values) = (Vec::new(), Vec::new());
     let mut read = |name: &str| {
-        let mut r = inspect::CloudReader::open(&path).unwrap();
+        let mut r = las_io::reader::CloudReader::open(&path).unwrap();
         let d = r.dimension(name).unwrap();
         r.read_with(10, &d, &mut xyz, &mut values).unwrap();
         values.clone()

@@ -15,10 +15,10 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use georef::ibeo_convert::{IbeoConvertOptions, convert_ibeo};
 use georef::ibeo_input::IbeoContainer;
-use georef::las_output::{ExtraDimension, ExtraType};
 use georef::rig::Rig;
 use inspect::chart::{Chart, Series, SeriesStyle, render_chart};
 use inspect::{CompareOptions, DistanceReport, PointTree};
+use las_io::extra_bytes::{ExtraDimension, ExtraType};
 use nalgebra::Vector3;
 use serde::Serialize;
 use simulate::world::Shape;
@@ -228,7 +228,7 @@ fn sensor_results(
 }
 
 fn cloud_to_cloud(direction: &str, a: &Path, b: &Path) -> Result<CloudToCloud> {
-    let tree = PointTree::new(inspect::cloud::read_points(b, None)?)?;
+    let tree = PointTree::new(las_io::reader::read_points(b, None)?)?;
     let r: DistanceReport = inspect::cloud_to_cloud(a, &tree, &CompareOptions::default())
         .with_context(|| format!("{} against {}", a.display(), b.display()))?;
     Ok(CloudToCloud {

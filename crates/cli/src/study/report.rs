@@ -4,9 +4,11 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use georef::las_output::{CloudOptions, CloudPoints, CloudWriter, ExtraDimension, ExtraType};
 use inspect::chart::{Chart, Series, SeriesStyle, render_chart};
 use inspect::{Colouring, QuicklookOptions, render_quicklook};
+use las_io::extra_bytes::{ExtraDimension, ExtraType};
+use las_io::packer::CloudPoints;
+use las_io::writer::{CloudOptions, CloudWriter};
 
 use super::{CorrectionRow, RangeBin, Reference, Session, StudyOptions, StudyResults};
 

@@ -1,4 +1,4 @@
-//! `georef::las_output::CloudWriter` read back by the `las` crate (its own
+//! `las_io::writer::CloudWriter` read back by the `las` crate (its own
 //! reader and the `laz` decompressor, independent of our packing and
 //! streaming code), raw header bytes checked against the LAS 1.4 R15 rules,
 //! and, when `LIDAR_GEOREF_PYTHON` names a Python with laspy + lazrs, by
@@ -7,12 +7,11 @@
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
-use georef::error::Error;
-use georef::las_output::{
-    AZIMUTH, CloudOptions, CloudPoints, CloudWriter, ExtraDimension, ExtraType, LAZ_CHUNK_POINTS,
-    LasTime, RANGE, RING,
-};
 use las::{GpsTimeType, Reader};
+use las_io::Error;
+use las_io::extra_bytes::{AZIMUTH, ExtraDimension, ExtraType, RANGE, RING};
+use las_io::packer::CloudPoints;
+use las_io::writer::{CloudOptions, CloudWriter, LAZ_CHUNK_POINTS, LasTime};
 
 const WKT: &str = "PROJCS[\"WGS 84 / UTM zone 33N\",GEOGCS[\"WGS 84\",DATUM[\"WGS_1984\",\
 SPHEROID[\"WGS 84\",6378137,298.257223563]],PRIMEM[\"Greenwich\",0],UNIT[\"degree\",\
@@ -436,10 +435,10 @@ fn unequal_columns_are_an_error() {
     let mut writer = CloudWriter::create(&dir.path("c.las"), options()).unwrap();
     let mut c = columns(&truth(10, 23));
     c.intensity.pop();
-    assert!(matches!(writer.write(&c), Err(Error::RigValue { .. })));
+    assert!(matches!(writer.write(&c), Err(Error::Layout { .. })));
     let mut c = columns(&truth(10, 23));
     c.extra.push(0);
-    assert!(matches!(writer.write(&c), Err(Error::RigValue { .. })));
+    assert!(matches!(writer.write(&c), Err(Error::Layout { .. })));
     assert_eq!(writer.points_written(), 0);
 }
 

@@ -1,14 +1,31 @@
 //! Streaming a LAS/LAZ cloud in slabs: coordinates (f64 metres, scale and
 //! offset applied) and any one dimension, including named extra bytes.
+//! Every open goes through [`header::check`](crate::header::check) first,
+//! and a slab never holds more than [`MAX_SLAB_BYTES`] of records, so
+//! memory stays bounded by the file, whatever its header declares.
 
+use std::fs::File;
+use std::io::{BufReader, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use las::{PointData, PointDataBuilder, Reader};
 
 use crate::error::{Error, Result};
+use crate::extra_bytes::{ExtraBytesField, parse_extra_bytes};
+use crate::header::{CloudLayout, check};
 
 /// Points read per slab by default: bounded memory whatever the file size.
 pub const DEFAULT_SLAB_POINTS: usize = 262_144;
+
+/// Bytes of records a slab holds at most: fewer points than asked are read
+/// at a time from clouds of long records (a LAZ may declare 65 535-byte
+/// records that its chunks inflate to).
+pub const MAX_SLAB_BYTES: usize = 64 << 20;
+
+/// Points kept in memory before any is read, at most, by
+/// [`read_points`]: the rest is grown into as points are read, so a count
+/// the header declares is never allocated ahead of the points.
+const RESERVE_POINTS_MAX: u64 = 1 << 22;
 
 /// The world frame a cloud's WKT names.
 #[derive(Debug, Clone, PartialEq)]
@@ -36,7 +53,7 @@ impl CloudFrame {
     /// any other WKT is [`CloudFrame::Other`].
     ///
     /// ```
-    /// use inspect::CloudFrame;
+    /// use las_io::reader::CloudFrame;
     /// let wkt = r#"LOCAL_CS["lidar-georef ENU tangent plane at 50.075500000 14.437800000 250.0000 (WGS 84)",LOCAL_DATUM["tangent plane",0]]"#;
     /// assert_eq!(CloudFrame::from_wkt(wkt), CloudFrame::Enu { origin_llh: [50.0755, 14.4378, 250.0] });
     /// assert!(matches!(CloudFrame::from_wkt(r#"PROJCS["WGS 84 / UTM zone 33N",…]"#), CloudFrame::Other { .. }));
@@ -75,102 +92,6 @@ impl CloudFrame {
     }
 }
 
-/// One named extra-bytes dimension of the cloud (LAS 1.4 Extra Bytes VLR).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ExtraBytesField {
-    /// Its name, e.g. `ring`.
-    pub name: String,
-    /// LAS data type code (1 = u8 … 10 = f64).
-    pub data_type: u8,
-    /// Byte offset inside the record's extra bytes.
-    pub offset: usize,
-    /// Stored size in bytes.
-    pub size: usize,
-    /// Scale applied to the stored value (1 when absent).
-    pub scale: f64,
-    /// Offset added after scaling (0 when absent).
-    pub value_offset: f64,
-}
-
-impl ExtraBytesField {
-    /// The value of this field in one record's extra bytes (scale and offset
-    /// applied), `None` when the bytes are too short or the type unknown.
-    pub fn decode(&self, bytes: &[u8]) -> Option<f64> {
-        let b = bytes.get(self.offset..self.offset.checked_add(self.size)?)?;
-        let raw = match self.data_type {
-            1 => f64::from(b[0]),
-            2 => f64::from(b[0] as i8),
-            3 => f64::from(u16::from_le_bytes(b.try_into().ok()?)),
-            4 => f64::from(i16::from_le_bytes(b.try_into().ok()?)),
-            5 => f64::from(u32::from_le_bytes(b.try_into().ok()?)),
-            6 => f64::from(i32::from_le_bytes(b.try_into().ok()?)),
-            7 => u64::from_le_bytes(b.try_into().ok()?) as f64,
-            8 => i64::from_le_bytes(b.try_into().ok()?) as f64,
-            9 => f64::from(f32::from_le_bytes(b.try_into().ok()?)),
-            10 => f64::from_le_bytes(b.try_into().ok()?),
-            _ => return None,
-        };
-        Some(raw * self.scale + self.value_offset)
-    }
-}
-
-/// Parses an Extra Bytes VLR's descriptors (192 bytes each).
-fn parse_extra_bytes(path: &Path, data: &[u8]) -> Result<Vec<ExtraBytesField>> {
-    let mut fields = Vec::new();
-    let mut offset = 0usize;
-    for (index, d) in data.chunks(192).enumerate() {
-        let bad = |message: &str| Error::ExtraBytes {
-            path: path.to_path_buf(),
-            index,
-            message: message.into(),
-        };
-        if d.len() != 192 {
-            return Err(bad("truncated descriptor"));
-        }
-        let data_type = d[2];
-        let options = d[3];
-        let size = match data_type {
-            0 => usize::from(options),
-            1 | 2 => 1,
-            3 | 4 => 2,
-            5 | 6 | 9 => 4,
-            7 | 8 | 10 => 8,
-            _ => return Err(bad("array data types (11–30) are not supported")),
-        };
-        let name_bytes = &d[4..36];
-        let end = name_bytes.iter().position(|&c| c == 0).unwrap_or(32);
-        let name = String::from_utf8_lossy(&name_bytes[..end]).into_owned();
-        let f64_at = |at: usize| {
-            d.get(at..at + 8)
-                .and_then(|b| b.try_into().ok())
-                .map(f64::from_le_bytes)
-                .unwrap_or(0.0)
-        };
-        let scale = if options & 0x08 != 0 {
-            f64_at(112)
-        } else {
-            1.0
-        };
-        let value_offset = if options & 0x10 != 0 {
-            f64_at(136)
-        } else {
-            0.0
-        };
-        if data_type != 0 {
-            fields.push(ExtraBytesField {
-                name,
-                data_type,
-                offset,
-                size,
-                scale,
-                value_offset,
-            });
-        }
-        offset += size;
-    }
-    Ok(fields)
-}
-
 /// What the header says about a cloud.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CloudInfo {
@@ -184,6 +105,8 @@ pub struct CloudInfo {
     pub frame: CloudFrame,
     /// Its named extra-bytes dimensions.
     pub extra: Vec<ExtraBytesField>,
+    /// Where the header, VLRs and point data lie, as checked.
+    pub layout: CloudLayout,
 }
 
 /// A dimension to read beside the coordinates.
@@ -230,6 +153,8 @@ pub struct CloudReader {
     data: PointData,
     info: CloudInfo,
     base_len: usize,
+    /// Points read so far (the index of the next record).
+    read: u64,
 }
 
 impl std::fmt::Debug for CloudReader {
@@ -242,13 +167,33 @@ impl std::fmt::Debug for CloudReader {
 }
 
 impl CloudReader {
-    /// Opens a LAS or LAZ file and reads its header.
+    /// Opens a LAS or LAZ file, checks its header, VLRs, EVLRs and chunk
+    /// table against its length ([`check`]) and reads its header.
+    ///
+    /// ```
+    /// use las_io::{Error, reader::CloudReader};
+    /// let dir = tempfile::tempdir().unwrap();
+    /// let e = CloudReader::open(dir.path()).unwrap_err();
+    /// assert!(matches!(e, Error::IsDirectory { .. }), "{e}");
+    /// ```
     pub fn open(path: &Path) -> Result<CloudReader> {
+        let io_err = |source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        if std::fs::metadata(path).map_err(io_err)?.is_dir() {
+            return Err(Error::IsDirectory {
+                path: path.to_path_buf(),
+            });
+        }
+        let mut file = File::open(path).map_err(io_err)?;
+        let layout = check(path, &mut file)?;
+        file.seek(SeekFrom::Start(0)).map_err(io_err)?;
         let las_err = |source| Error::Las {
             path: path.to_path_buf(),
             source: Box::new(source),
         };
-        let reader = Reader::from_path(path).map_err(las_err)?;
+        let reader = Reader::new(BufReader::new(file)).map_err(las_err)?;
         let header = reader.header();
         let bounds = header.bounds();
         let frame = match header.get_wkt_crs_bytes() {
@@ -256,9 +201,14 @@ impl CloudReader {
             None => CloudFrame::Unknown,
         };
         let mut extra = Vec::new();
-        for vlr in header.all_vlrs() {
+        for vlr in &layout.vlrs {
             if vlr.user_id == "LASF_Spec" && vlr.record_id == 4 {
-                extra = parse_extra_bytes(path, &vlr.data)?;
+                let data = header
+                    .vlrs()
+                    .iter()
+                    .find(|v| v.user_id == "LASF_Spec" && v.record_id == 4)
+                    .map_or(&[][..], |v| &v.data[..]);
+                extra = parse_extra_bytes(path, vlr.data_offset, data)?;
             }
         }
         let data = PointDataBuilder::new().for_header(header).build();
@@ -271,6 +221,7 @@ impl CloudReader {
             max: [bounds.max.x, bounds.max.y, bounds.max.z],
             frame,
             extra,
+            layout,
         };
         Ok(CloudReader {
             path: path.to_path_buf(),
@@ -278,6 +229,7 @@ impl CloudReader {
             data,
             info,
             base_len,
+            read: 0,
         })
     }
 
@@ -321,7 +273,8 @@ impl CloudReader {
         self.base_len
     }
 
-    /// Reads up to `max_points` more whole records and returns them (the
+    /// Reads up to `max_points` more whole records (fewer when they would
+    /// take more than [`MAX_SLAB_BYTES`]) and returns them (the
     /// `las` crate's column view: coordinates in metres, every standard
     /// field, raw bytes with the extra bytes after
     /// [`CloudReader::base_record_len`]); empty at the end.
@@ -331,13 +284,17 @@ impl CloudReader {
     }
 
     fn fill(&mut self, max_points: usize) -> Result<usize> {
+        let per_slab = MAX_SLAB_BYTES / self.data.record_len().max(1);
         let n = self
             .reader
-            .fill_points(max_points as u64, &mut self.data)
-            .map_err(|source| Error::Las {
+            .fill_points(max_points.min(per_slab.max(1)) as u64, &mut self.data)
+            .map_err(|source| Error::Record {
                 path: self.path.clone(),
+                record: self.read,
+                offset: self.info.layout.record_offset(self.read),
                 source: Box::new(source),
             })?;
+        self.read += n;
         Ok(n as usize)
     }
 
@@ -405,7 +362,7 @@ pub fn read_points(path: &Path, max_points: Option<u64>) -> Result<Vec<[f64; 3]>
     let total = reader.info().points;
     let stride = stride_for(total, max_points);
     let mut out = Vec::with_capacity(
-        usize::try_from(total / stride)
+        usize::try_from((total / stride).min(RESERVE_POINTS_MAX))
             .unwrap_or(0)
             .saturating_add(1),
     );
