@@ -8,6 +8,7 @@ mod clean;
 mod convert;
 mod decode;
 mod fixtures;
+mod hostile;
 mod ibeo;
 mod lux;
 mod peers;

@@ -14,10 +14,13 @@ pub enum InputBytes {
 impl InputBytes {
     pub fn open(path: &Path) -> Result<InputBytes> {
         let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
-        let len = file
+        let metadata = file
             .metadata()
-            .with_context(|| format!("cannot stat {}", path.display()))?
-            .len();
+            .with_context(|| format!("cannot stat {}", path.display()))?;
+        if metadata.is_dir() {
+            anyhow::bail!("{}: is a directory, not a capture or log", path.display());
+        }
+        let len = metadata.len();
         if len == 0 {
             return Ok(InputBytes::Empty);
         }
