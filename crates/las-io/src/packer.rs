@@ -535,6 +535,7 @@ impl<const R: usize> Drop for SlabFiller<'_, R> {
     }
 }
 
+/// `round_to_i32(v / s)`, computed without a division or a float-to-integer
 /// conversion in the common case: with `q = v * inverse`, adding 1.5·2⁵²
 /// puts the integer nearest to `q` in the low bits of the sum (exact for
 /// |q| < 2⁵¹), and when `q` is farther than 1e-5 from a tie that nearest

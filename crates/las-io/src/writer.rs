@@ -672,8 +672,6 @@ fn write_tail_and_header(file: &mut File, tail: &[u8], head: &[u8]) -> std::io::
     Ok(())
 }
 
-/// `round_to_i32(v / s)`, computed without a division or a float-to-integer
-
 #[cfg(test)]
 mod tests {
     use super::*;
