@@ -10,6 +10,7 @@ mod convert;
 mod decode;
 mod fixtures;
 mod hostile;
+mod hostile_clouds;
 mod ibeo;
 mod lux;
 mod peers;

@@ -74,8 +74,8 @@ where
         .map(|_| crate::files::Temporary::beside(output, "unfiltered"));
     let target = unfiltered.as_ref().map_or(output.as_path(), |t| t.path());
     let _partials = [
-        crate::files::Temporary::register_if_absent(georef::las_output::partial_path(target)),
-        crate::files::Temporary::register_if_absent(georef::las_output::partial_path(output)),
+        crate::files::Temporary::register_if_absent(las_io::writer::partial_path(target)),
+        crate::files::Temporary::register_if_absent(las_io::writer::partial_path(output)),
     ];
     let _trajectory_partial = settings.trajectory_out.as_deref().map(|t| {
         crate::files::Temporary::register_if_absent(georef::convert::trajectory_partial_path(t))

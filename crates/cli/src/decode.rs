@@ -98,7 +98,7 @@ pub fn run(args: DecodeArgs) -> Result<()> {
         .check()?;
     crate::files::require_cloud_extension(&args.output)?;
     let _partial =
-        crate::files::Temporary::register_if_absent(georef::las_output::partial_path(&args.output));
+        crate::files::Temporary::register_if_absent(las_io::writer::partial_path(&args.output));
     let input = InputBytes::open(&args.input)?;
     let bytes = input.bytes();
     let ibeo_options = IbeoInputOptions {

@@ -36,7 +36,7 @@ pub fn run(args: FilterCommandArgs) -> Result<()> {
         .check()?;
     crate::files::require_cloud_extension(&args.output)?;
     let _partial =
-        crate::files::Temporary::register_if_absent(georef::las_output::partial_path(&args.output));
+        crate::files::Temporary::register_if_absent(las_io::writer::partial_path(&args.output));
     let Some(config) = args.filters.config()? else {
         bail!(
             "no filter given (--sor, --radius, --ghosts, --voxel, --range, --intensity, --time, --class)"

@@ -17,10 +17,18 @@ impl InputBytes {
         InputBytes::map(path).with_context(|| format!("cannot open {}", path.display()))
     }
 
-    /// Maps `path` (the operating system's error when it cannot).
+    /// Maps `path` (the operating system's error when it cannot; a
+    /// directory is refused as such).
     pub fn map(path: &Path) -> std::io::Result<InputBytes> {
         let file = File::open(path)?;
-        let len = file.metadata()?.len();
+        let metadata = file.metadata()?;
+        if metadata.is_dir() {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::IsADirectory,
+                "is a directory, not a capture or log",
+            ));
+        }
+        let len = metadata.len();
         if len == 0 {
             return Ok(InputBytes::Empty);
         }

@@ -27,7 +27,6 @@ use crate::error::{Error, Result};
 use crate::geodesy::{Geodetic, LocalTangentPlane, UtmZone, ZoneRule};
 use crate::ibeo_convert::{IbeoConvertCounts, IbeoConvertOptions};
 use crate::ibeo_input::IbeoContainer;
-use crate::las_output::{CloudOptions, CloudSummary, LasTime, PackedSlab, RecordPacker};
 use crate::navigation::Navigation;
 use crate::pipeline::{PointStage, PoseDrops};
 use crate::points::{PointFrame, SensorPoints};
@@ -42,6 +41,8 @@ use crate::trajectory::{
 };
 use crate::velodyne::{self, PacketClock};
 use crate::velodyne_input::{PayloadKind, VelodyneInputOptions, for_each_payload};
+use las_io::packer::{PackedSlab, RecordPacker};
+use las_io::writer::{CloudOptions, CloudSummary, LasTime};
 use sensors::records::{AttitudeSample, PositionFix};
 
 /// How `convert` of Velodyne packets runs, beyond the rig file.

@@ -19,12 +19,11 @@ use ::ibeo::{LuxPointBatch, PointFlags};
 use crate::clock_sync::ClockMapping;
 use crate::error::Result;
 use crate::ibeo_cloud::{CLASS_GROUND, CLASS_NOISE};
-use crate::las_output::{
-    CloudOptions, CloudSummary, ECHO, ECHO_WIDTH, ExtraDimension, FORMAT6_RECORD_LEN, LAYER,
-    PackedSlab, PointFields, RecordPacker,
-};
 use crate::pipeline::{PointStage, PoseDrops, TASKS_IN_FLIGHT, TaskStream, time_span, widen_span};
 use crate::points::{PointFrame, SensorPoints};
+use las_io::extra_bytes::{ECHO, ECHO_WIDTH, ExtraDimension, LAYER};
+use las_io::packer::{FORMAT6_RECORD_LEN, PackedSlab, PointFields, RecordPacker};
+use las_io::writer::{CloudOptions, CloudSummary};
 
 /// Scans per task handed to the thread pool (the slabs' boundaries: the
 /// cloud does not depend on them).
@@ -284,8 +283,8 @@ impl<S: PointStage<LuxPointBatch> + 'static> ScanPipeline<S> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::las_output::{CloudWriter, LasTime};
     use crate::pipeline::SensorFrame;
+    use las_io::writer::{CloudWriter, LasTime};
 
     /// Scan `k` of a made-up sweep: `n` points, two echoes of the same
     /// layer at every other angle, flags cycling through none, clutter,
@@ -469,11 +468,11 @@ mod tests {
         assert!(
             matches!(
                 e,
-                crate::Error::CoordinateOutOfRange {
+                crate::Error::Cloud(las_io::Error::CoordinateOutOfRange {
                     index: 2,
                     axis: "x",
                     ..
-                }
+                })
             ),
             "{e}"
         );

@@ -41,11 +41,11 @@ use crate::geodesy::LocalTangentPlane;
 use crate::ibeo::{ScanClock, ScanPipeline, TASK_SCANS};
 use crate::ibeo_cloud::BadMessage;
 use crate::ibeo_input::{IbeoContainer, IbeoInputCounts, IbeoInputOptions, for_each_message};
-use crate::las_output::{CloudOptions, LasTime};
 use crate::points::{PointFrame, SensorPoints};
 use crate::rig::ClockSource;
 use crate::time_sync::StreamClock;
 use crate::trajectory::{OrientationInterp, PoseTrack, PositionInterp, TrackConfig};
+use las_io::writer::{CloudOptions, LasTime};
 
 /// How an Ibeo `convert` runs, beyond the rig file.
 #[derive(Debug, Clone, Copy, Default)]

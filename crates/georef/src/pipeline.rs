@@ -19,8 +19,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::error::{Error, Result};
-use crate::las_output::{CloudOptions, CloudSummary, CloudWriter, PackedSlab, RecordPacker};
 use crate::points::{PointFrame, SensorPoints};
+use las_io::packer::{PackedSlab, RecordPacker};
+use las_io::writer::{CloudOptions, CloudSummary, CloudWriter};
 
 /// Tasks handed to the thread pool whose slabs are not written yet, at
 /// most: enough to keep every worker busy while the feeding thread gathers
@@ -178,7 +179,7 @@ impl<T: Send + 'static> TaskStream<T> {
                     }
                 }
                 if complete.load(Ordering::Acquire) && waiting.is_empty() {
-                    writer.finish()
+                    Ok(writer.finish()?)
                 } else {
                     drop(writer);
                     Err(Error::NoData(

@@ -8,7 +8,8 @@
 //! no per-point allocation), and each sensor packs its own fields and extra
 //! bytes straight into the cloud's records.
 
-use crate::las_output::{ExtraDimension, PackedSlab, RecordPacker};
+use las_io::extra_bytes::ExtraDimension;
+use las_io::packer::{PackedSlab, RecordPacker};
 
 /// Which frame the packed points are in: it decides the extra bytes a
 /// sensor writes (a Velodyne writes its azimuth only in the sensor frame,

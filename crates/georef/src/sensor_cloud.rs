@@ -11,10 +11,11 @@ use crate::capture_scan::CaptureScan;
 use crate::error::{Error, Result};
 use crate::ibeo_cloud::{IbeoDecodeOptions, IbeoDecodeSummary};
 use crate::ibeo_input::IbeoContainer;
-use crate::las_output::{AZIMUTH, CloudOptions, CloudSummary, LasTime, RANGE, RING};
 use crate::pipeline::SensorFrame;
 use crate::velodyne;
 use crate::velodyne_input::VelodyneInputOptions;
+use las_io::extra_bytes::{AZIMUTH, RANGE, RING};
+use las_io::writer::{CloudOptions, CloudSummary, LasTime};
 
 /// How a capture of Velodyne packets is decoded.
 #[derive(Debug, Clone, Default)]

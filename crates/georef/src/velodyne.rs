@@ -20,14 +20,13 @@ use vlp16::packet::DATA_PACKET_SIZE;
 use vlp16::{DataPacket, DecodeCounts, Decoder, PointBatch};
 
 use crate::error::{Error, Result};
-use crate::las_output::{
-    AZIMUTH, CloudOptions, CloudSummary, ExtraDimension, FORMAT6_RECORD_LEN, PackedSlab,
-    PointFields, RANGE, RING, RecordPacker,
-};
 use crate::pipeline::{PointStage, PoseDrops, TASKS_IN_FLIGHT, TaskStream, time_span};
 use crate::points::{PointFrame, SensorPoints};
 use crate::time_sync::MappedPacketClock;
 use crate::velodyne_input::{PayloadKind, VelodyneInputOptions, VelodynePayload, for_each_payload};
+use las_io::extra_bytes::{AZIMUTH, ExtraDimension, RANGE, RING};
+use las_io::packer::{FORMAT6_RECORD_LEN, PackedSlab, PointFields, RecordPacker};
+use las_io::writer::{CloudOptions, CloudSummary};
 
 /// Packets decoded per parallel task (the slabs' boundaries: the cloud does
 /// not depend on them, but they stay fixed so that runs are reproducible).
@@ -244,7 +243,7 @@ struct TaskTally {
 /// live): task boundaries count packets.
 ///
 /// ```
-/// use georef::las_output::CloudOptions;
+/// use las_io::writer::CloudOptions;
 /// use georef::pipeline::SensorFrame;
 /// use georef::velodyne::{PacketClock, PacketPipeline};
 /// use georef::velodyne_input::{PayloadKind, VelodynePayload};
@@ -847,8 +846,8 @@ impl SensorPoints for PointBatch {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::las_output::CloudWriter;
     use crate::pipeline::SensorFrame;
+    use las_io::writer::CloudWriter;
     use sensors::pcap::{LinkType, PcapWriter, TimestampResolution, udp_ipv4_ethernet_frame};
     use vlp16::encode::{Echo, Rotor, encode_rotation};
     use vlp16::{DecoderConfig, Model, ReturnMode};
@@ -1224,7 +1223,7 @@ mod tests {
             |_| None,
         )
         .unwrap_err();
-        let Error::CoordinateOutOfRange { index, axis, .. } = e else {
+        let Error::Cloud(las_io::Error::CoordinateOutOfRange { index, axis, .. }) = e else {
             panic!("{e}");
         };
         assert_eq!(axis, "x");

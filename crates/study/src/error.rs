@@ -54,6 +54,9 @@ pub enum Error {
     /// Georeferencing, a rig file or a session failed.
     #[error(transparent)]
     Georef(#[from] georef::Error),
+    /// Reading or writing a cloud.
+    #[error(transparent)]
+    Cloud(#[from] las_io::Error),
     /// Reading or comparing clouds failed.
     #[error(transparent)]
     Inspect(#[from] inspect::Error),
