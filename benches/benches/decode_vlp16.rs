@@ -18,7 +18,7 @@ use las_io::extra_bytes::{AZIMUTH, RANGE, RING};
 use las_io::packer::CloudPoints;
 use las_io::writer::{CloudOptions, CloudWriter, LasTime};
 use rayon::prelude::*;
-use vlp16::{DataPacket, Decoder, DecoderConfig, Model, PointBatch};
+use velodyne::{DataPacket, Decoder, DecoderConfig, Model, PointBatch};
 
 const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../tests/fixtures/velodyne/");
 

@@ -7,11 +7,11 @@
 //! raw input the target also cuts it into 1206-byte packets whose flags are
 //! forced, reaching the decoder with arbitrary azimuths, ranges, timestamps,
 //! return-mode and product bytes.
-use vlp16::clock::{HourTracker, hour_start_unix};
-use vlp16::detect::detect_model;
-use vlp16::model::MODELS;
-use vlp16::packet::{BLOCK_FLAG, BLOCKS_PER_PACKET, DATA_PACKET_SIZE};
-use vlp16::{
+use velodyne::clock::{HourTracker, hour_start_unix};
+use velodyne::detect::detect_model;
+use velodyne::model::MODELS;
+use velodyne::packet::{BLOCK_FLAG, BLOCKS_PER_PACKET, DATA_PACKET_SIZE};
+use velodyne::{
     Calibration, DataPacket, Decoder, DecoderConfig, PointBatch, PositionPacket, ReturnSelection,
 };
 

@@ -17,7 +17,7 @@ struct Accuracy {
 fn measure(dir: &std::path::Path, cloud: &std::path::Path, time_tolerance_s: f64) -> Accuracy {
     let truth = TruthIndex::new(
         TruthPoint::read_all(&std::fs::read(dir.join("truth_points.bin")).unwrap()),
-        &vlp16::Calibration::builtin(vlp16::Model::Vlp16).rings,
+        &velodyne::Calibration::builtin(velodyne::Model::Vlp16).rings,
     );
     let find = |ring: u16, t: f64| truth.find(ring, t, time_tolerance_s).map(|c| c.position);
     let world = Scene::load(dir.join("scene.toml"))

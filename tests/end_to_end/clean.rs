@@ -13,7 +13,7 @@ use crate::support::{fixture, json_stdout, read_cloud, run, temp_dir};
 fn score(dir: &Path, cloud: &Path) -> (u64, u64, u64, u64) {
     let truth = TruthIndex::new(
         TruthPoint::read_all(&std::fs::read(dir.join("truth_points.bin")).unwrap()),
-        &vlp16::Calibration::builtin(vlp16::Model::Vlp16).rings,
+        &velodyne::Calibration::builtin(velodyne::Model::Vlp16).rings,
     );
     let (_, points) = read_cloud(cloud);
     let (mut ghosts, mut ghosts_flagged, mut real, mut real_flagged) = (0, 0, 0, 0);

@@ -10,8 +10,8 @@ use std::net::SocketAddrV4;
 
 use sensors::nmea::{Date, Rmc, encode_rmc};
 use sensors::pcap::{LinkType, PcapWriter, TimestampResolution, udp_ipv4_ethernet_frame};
-use vlp16::encode::{Echo, FiringGeometry, Rotor, encode_rotation, position_packet};
-use vlp16::{Calibration, Model, ReturnMode};
+use velodyne::encode::{Echo, FiringGeometry, Rotor, encode_rotation, position_packet};
+use velodyne::{Calibration, Model, ReturnMode};
 
 use crate::support::fixture;
 

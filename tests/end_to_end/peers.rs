@@ -11,8 +11,8 @@ use std::process::Command;
 use crate::support::peer_python;
 use sensors::pcap::{LinkType, PcapWriter, TimestampResolution, udp_ipv4_ethernet_frame};
 use serde_json::Value;
-use vlp16::encode::{Echo, FiringGeometry, Rotor, encode_rotation};
-use vlp16::{Calibration, DataPacket, Decoder, DecoderConfig, Model, PointBatch, ReturnMode};
+use velodyne::encode::{Echo, FiringGeometry, Rotor, encode_rotation};
+use velodyne::{Calibration, DataPacket, Decoder, DecoderConfig, Model, PointBatch, ReturnMode};
 
 const DATA: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),

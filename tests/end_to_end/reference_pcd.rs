@@ -13,7 +13,7 @@
 use std::collections::HashMap;
 
 use georef::velodyne_input::{InputOptions, PayloadKind, for_each_payload};
-use vlp16::{Calibration, DataPacket, Decoder, DecoderConfig, Model, PointBatch};
+use velodyne::{Calibration, DataPacket, Decoder, DecoderConfig, Model, PointBatch};
 
 const CAPTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -88,7 +88,7 @@ fn vlp16_dual_matches_the_nebula_reference_scan() {
     let lasers = builtin
         .lasers
         .iter()
-        .map(|l| vlp16::LaserCalibration {
+        .map(|l| velodyne::LaserCalibration {
             vertical_offset_m: 0.0,
             ..*l
         })
@@ -259,7 +259,7 @@ fn vlp16_dual_matches_the_nebula_reference_scan() {
     // packet's 6 × 110.592 µs of the VLP-16 manual, which the file's 1508
     // packets/s confirm) move its azimuths of the other groups by up to one
     // block step; ours are checked against exact synthetic truth in
-    // crates/vlp16/tests/accuracy.rs. So only a loose bound there: no
+    // crates/velodyne/tests/accuracy.rs. So only a loose bound there: no
     // azimuth differs by more than one block step (0.40° at this file's
     // 600 rpm) plus 0.05°.
     for g in [odd, last] {

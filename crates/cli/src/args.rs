@@ -2,7 +2,7 @@
 
 use clap::ValueEnum;
 use georef::trajectory::{OrientationInterp, PositionInterp};
-use vlp16::{FiringAzimuth, FiringTime};
+use velodyne::{FiringAzimuth, FiringTime};
 
 /// Orientation interpolation.
 #[derive(Debug, Clone, Copy, ValueEnum)]

@@ -13,7 +13,7 @@ use georef::navigation_input::{NavigationSettings, load_navigation};
 use georef::rig::Rig;
 use georef::velodyne_input::VelodyneInputOptions;
 use serde_json::json;
-use vlp16::Calibration;
+use velodyne::Calibration;
 
 use crate::args::{FiringAzimuthArg, FiringTimeArg, InterpArg, LayerOrderArg, PositionArg};
 use crate::convert_output::{ConvertSettings, convert_and_filter};

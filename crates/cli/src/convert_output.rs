@@ -11,7 +11,7 @@ use georef::ibeo_input::IbeoInputOptions;
 use georef::trajectory::{OrientationInterp, PositionInterp};
 use georef::velodyne_input::VelodyneInputOptions;
 use serde_json::json;
-use vlp16::{FiringAzimuth, FiringTime};
+use velodyne::{FiringAzimuth, FiringTime};
 
 use crate::filtering::{print_summary, run_filters, summary_json};
 use crate::input::InputBytes;

@@ -14,7 +14,7 @@ use georef::sensor_cloud::{
 };
 use georef::velodyne_input::VelodyneInputOptions;
 use serde_json::json;
-use vlp16::{Calibration, DecoderConfig, Model, ReturnSelection};
+use velodyne::{Calibration, DecoderConfig, Model, ReturnSelection};
 
 use crate::args::LayerOrderArg;
 use crate::input::InputBytes;

@@ -23,7 +23,7 @@ use sensors::mcap::{SessionStream, SessionWriter};
 use sensors::records::FixQuality;
 use sensors::stream::DeviceProtocol;
 use serde_json::{Value, json};
-use vlp16::loss::PacketStreamMonitor;
+use velodyne::loss::PacketStreamMonitor;
 
 use crate::endpoints::{parse_addr, parse_ibeo_addr, parse_serial};
 
@@ -116,7 +116,7 @@ impl LiveGeoref {
                 let text = std::fs::read_to_string(&path)
                     .with_context(|| format!("cannot read {}", path.display()))?;
                 Some(
-                    vlp16::Calibration::from_file_text(&text)
+                    velodyne::Calibration::from_file_text(&text)
                         .with_context(|| format!("{}", path.display()))?,
                 )
             }
@@ -368,7 +368,7 @@ fn velodyne_sources(
                 receive_buffer_bytes: LIDAR_RECEIVE_BUFFER,
             },
             framing: Framing::Datagram {
-                size: Some(vlp16::packet::DATA_PACKET_SIZE),
+                size: Some(velodyne::packet::DATA_PACKET_SIZE),
             },
         },
         LiveSource {
@@ -379,7 +379,7 @@ fn velodyne_sources(
                 receive_buffer_bytes: 1 << 20,
             },
             framing: Framing::Datagram {
-                size: Some(vlp16::packet::POSITION_PACKET_SIZE),
+                size: Some(velodyne::packet::POSITION_PACKET_SIZE),
             },
         },
     ])
@@ -574,7 +574,7 @@ pub fn run(args: RecordArgs) -> Result<()> {
     let rig_text = std::fs::read_to_string(&args.rig)
         .with_context(|| format!("cannot read {}", args.rig.display()))?;
     let rig = Rig::from_toml_str(&rig_text, &args.rig)?;
-    let model = georef::convert::rig_model(rig.lidar.model).unwrap_or(vlp16::Model::Vlp16);
+    let model = georef::convert::rig_model(rig.lidar.model).unwrap_or(velodyne::Model::Vlp16);
     let sources = sources(&args, &rig)?;
     if let Some(d) = args.duration
         && !(d.is_finite() && d > 0.0)
@@ -690,7 +690,7 @@ pub fn run(args: RecordArgs) -> Result<()> {
             }
             c.last_host_ns = m.host_receive_ns;
             match m.stream {
-                SessionStream::VelodyneData => match vlp16::DataPacket::from_bytes(&m.data) {
+                SessionStream::VelodyneData => match velodyne::DataPacket::from_bytes(&m.data) {
                     Ok(p) => {
                         monitor.observe(p.timestamp_us(), p.return_mode, p.blocks[0].azimuth_cdeg())
                     }

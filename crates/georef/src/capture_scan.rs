@@ -3,10 +3,10 @@
 
 use std::collections::BTreeMap;
 
+use ::velodyne::clock::{HourTracker, hour_start_unix};
+use ::velodyne::detect::{ModelEvidence, detect_model};
+use ::velodyne::packet::{DataPacket, PositionPacket, PpsStatus};
 use sensors::nmea::{self, Nmea};
-use vlp16::clock::{HourTracker, hour_start_unix};
-use vlp16::detect::{ModelEvidence, detect_model};
-use vlp16::packet::{DataPacket, PositionPacket, PpsStatus};
 
 use crate::error::Result;
 use crate::velodyne_input::{
@@ -355,7 +355,7 @@ impl CaptureScanner {
             if packets > 0 {
                 *scan
                     .return_modes
-                    .entry(vlp16::ReturnMode::from_byte(byte as u8).name())
+                    .entry(::velodyne::ReturnMode::from_byte(byte as u8).name())
                     .or_default() += packets;
             }
         }
@@ -495,8 +495,8 @@ fn gaps_in(packets: &[&DataPacket], period_us: f64) -> Vec<PacketGap> {
 mod tests {
     use super::{CaptureScanner, fix_hour_index};
     use crate::velodyne_input::{Container, InputCounts, InputWalk, PayloadKind, VelodynePayload};
-    use vlp16::encode::{DataPacketBuilder, FiringRecord};
-    use vlp16::{Model, ReturnMode};
+    use ::velodyne::encode::{DataPacketBuilder, FiringRecord};
+    use ::velodyne::{Model, ReturnMode};
 
     #[test]
     fn returns_and_return_modes_are_counted_per_packet() {

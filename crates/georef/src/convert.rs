@@ -18,8 +18,10 @@
 use std::path::Path;
 use std::sync::Arc;
 
+use ::velodyne::{
+    Calibration, DecodeCounts, Decoder, DecoderConfig, FiringAzimuth, FiringTime, Model,
+};
 use nalgebra::{Rotation3, Vector3};
-use vlp16::{Calibration, DecodeCounts, Decoder, DecoderConfig, FiringAzimuth, FiringTime, Model};
 
 use crate::capture_scan::CaptureScan;
 use crate::clock_sync::SyncConfig;

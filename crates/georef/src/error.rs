@@ -79,11 +79,11 @@ pub enum Error {
         offset: u64,
         /// The decoder's error.
         #[source]
-        source: vlp16::Error,
+        source: ::velodyne::Error,
     },
     /// The Velodyne decoder could not be set up (model, calibration).
     #[error(transparent)]
-    Velodyne(#[from] vlp16::Error),
+    Velodyne(#[from] ::velodyne::Error),
     /// A navigation log or session could not be opened.
     #[error("cannot open {}", path.display())]
     Open {

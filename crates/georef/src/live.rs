@@ -36,8 +36,8 @@ use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use ::velodyne::packet::{DATA_PACKET_SIZE, DataPacket, POSITION_PACKET_SIZE};
 use sensors::mcap::SessionStream;
-use vlp16::packet::{DATA_PACKET_SIZE, DataPacket, POSITION_PACKET_SIZE};
 
 use crate::capture_scan::CaptureScanner;
 use crate::convert::{
@@ -95,7 +95,7 @@ struct HeldPacket {
 /// What was decided before the first packet, and checked at the end.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Decisions {
-    model: vlp16::Model,
+    model: ::velodyne::Model,
     hour_source: HourSource,
     hour_start_unix: f64,
     origin: Geodetic,
@@ -362,7 +362,7 @@ impl LiveGeoreferencer {
         what.join(", ")
     }
 
-    fn model(&self) -> Option<vlp16::Model> {
+    fn model(&self) -> Option<::velodyne::Model> {
         self.options
             .convert
             .model
@@ -422,7 +422,7 @@ impl LiveGeoreferencer {
     #[allow(clippy::too_many_arguments)]
     fn start(
         &mut self,
-        model: vlp16::Model,
+        model: ::velodyne::Model,
         hour_source: HourSource,
         hour_start_unix: f64,
         clock: PacketClock,

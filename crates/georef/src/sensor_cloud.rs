@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use vlp16::{Calibration, DecodeCounts, Decoder, DecoderConfig, Model};
+use ::velodyne::{Calibration, DecodeCounts, Decoder, DecoderConfig, Model};
 
 use crate::capture_scan::CaptureScan;
 use crate::error::{Error, Result};

@@ -8,9 +8,9 @@
 //! gives GPS time by adding the leap seconds. Receive time itself is never
 //! used as the measurement time.
 
+use ::velodyne::clock::HourTracker;
+use ::velodyne::{DataPacket, Decoder, Model};
 use sensors::records::{AttitudeSample, PositionFix, Timestamp};
-use vlp16::clock::HourTracker;
-use vlp16::{DataPacket, Decoder, Model};
 
 use crate::clock_sync::{ClockMapping, SyncConfig, SyncReport, estimate};
 use crate::error::{Error, Result};

@@ -1,5 +1,5 @@
 //! The Velodyne side of the sensor-neutral pipeline: its decoded batch
-//! ([`vlp16::PointBatch`]) as [`SensorPoints`], and the packet pipeline
+//! ([`velodyne::PointBatch`]) as [`SensorPoints`], and the packet pipeline
 //! shared by `decode` and `convert`.
 //!
 //! Data packets are gathered in order; every [`TASK_PACKETS`] packets
@@ -15,9 +15,9 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use vlp16::decoder::MAX_FIT_PACKETS;
-use vlp16::packet::DATA_PACKET_SIZE;
-use vlp16::{DataPacket, DecodeCounts, Decoder, PointBatch};
+use ::velodyne::decoder::MAX_FIT_PACKETS;
+use ::velodyne::packet::DATA_PACKET_SIZE;
+use ::velodyne::{DataPacket, DecodeCounts, Decoder, PointBatch};
 
 use crate::error::{Error, Result};
 use crate::pipeline::{PointStage, PoseDrops, TASKS_IN_FLIGHT, TaskStream, time_span};
@@ -155,13 +155,13 @@ pub enum PacketClock {
 #[derive(Debug, Clone)]
 pub struct PacketTimer {
     clock: PacketClock,
-    tracker: vlp16::clock::HourTracker,
+    tracker: ::velodyne::clock::HourTracker,
 }
 
 impl PacketTimer {
     /// A timer starting at `clock`.
     pub fn new(clock: PacketClock) -> PacketTimer {
-        let tracker = vlp16::clock::HourTracker::new(match &clock {
+        let tracker = ::velodyne::clock::HourTracker::new(match &clock {
             PacketClock::Hour(first_hour_s) => *first_hour_s,
             PacketClock::Mapped(_) | PacketClock::Received { .. } => 0.0,
         });
@@ -247,7 +247,7 @@ struct TaskTally {
 /// use georef::pipeline::SensorFrame;
 /// use georef::velodyne::{PacketClock, PacketPipeline};
 /// use georef::velodyne_input::{PayloadKind, VelodynePayload};
-/// use vlp16::{Decoder, DecoderConfig, Model};
+/// use ::velodyne::{Decoder, DecoderConfig, Model};
 /// let dir = std::env::temp_dir().join(format!("pipeline-doc-{}", std::process::id()));
 /// std::fs::create_dir_all(&dir).unwrap();
 /// let out = dir.join("one.las");
@@ -255,7 +255,7 @@ struct TaskTally {
 /// let mut pipeline = PacketPipeline::new(
 ///     decoder, PacketClock::Hour(0.0), SensorFrame, CloudOptions::default(), &out,
 /// ).unwrap();
-/// let packet = vlp16::encode::DataPacketBuilder::new(Model::Vlp16, vlp16::ReturnMode::Strongest)
+/// let packet = ::velodyne::encode::DataPacketBuilder::new(Model::Vlp16, ::velodyne::ReturnMode::Strongest)
 ///     .to_bytes();
 /// pipeline.push(&VelodynePayload {
 ///     kind: PayloadKind::Data, bytes: &packet, host_time_ns: None, record_index: 0, offset: 0,
@@ -847,16 +847,16 @@ impl SensorPoints for PointBatch {
 mod tests {
     use super::*;
     use crate::pipeline::SensorFrame;
+    use ::velodyne::encode::{Echo, Rotor, encode_rotation};
+    use ::velodyne::{DecoderConfig, Model, ReturnMode};
     use las_io::writer::CloudWriter;
     use sensors::pcap::{LinkType, PcapWriter, TimestampResolution, udp_ipv4_ethernet_frame};
-    use vlp16::encode::{Echo, Rotor, encode_rotation};
-    use vlp16::{DecoderConfig, Model, ReturnMode};
 
     #[test]
     fn payloads_pushed_one_at_a_time_make_the_cloud_run_makes() {
         // 14 tasks of packets, a corrupt one in the middle.
         const CHUNK: usize = 4 * TASK_PACKETS;
-        let cal = vlp16::Calibration::builtin(Model::Vlp16);
+        let cal = ::velodyne::Calibration::builtin(Model::Vlp16);
         let rotor = Rotor {
             azimuth_at_zero_deg: 0.0,
             rpm: 600.0,
@@ -1025,7 +1025,7 @@ mod tests {
 
     /// A rotation of `n` single-return packets on a cylinder of 10 to 20 m.
     fn rotation_packets(n: usize) -> Vec<[u8; DATA_PACKET_SIZE]> {
-        let cal = vlp16::Calibration::builtin(Model::Vlp16);
+        let cal = ::velodyne::Calibration::builtin(Model::Vlp16);
         let rotor = Rotor {
             azimuth_at_zero_deg: 0.0,
             rpm: 600.0,

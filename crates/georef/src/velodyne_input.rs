@@ -10,10 +10,10 @@
 //! in a reused decompression buffer, so they can only be borrowed for the
 //! duration of the call.
 
+use ::velodyne::packet::{DATA_PACKET_SIZE, POSITION_PACKET_SIZE};
 use sensors::mcap::{SessionReader, SessionStream};
 use sensors::pcap::{Capture, CaptureFormat, PortFilter};
 use sensors::ros2::VelodyneScan;
-use vlp16::packet::{DATA_PACKET_SIZE, POSITION_PACKET_SIZE};
 
 use crate::error::{Error, Result};
 

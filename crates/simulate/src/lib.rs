@@ -7,7 +7,7 @@
 //! their rates, noises, clocks and transport latencies, the true rig and
 //! what the user measured of it. A [`Simulation`] casts every laser firing
 //! against the world at its exact firing time from the exact pose at that
-//! time, and encodes every stream with the project's own encoders (vlp16,
+//! time, and encodes every stream with the project's own encoders (velodyne,
 //! sensors). It writes `lidar.pcap`, `imu.mip`, `gnss.sbp`, `session.mcap`,
 //! `rig.toml` and the truth: `truth.toml`, `truth.sbet`, `truth_points.bin`
 //! and a copy of the scene.

@@ -15,8 +15,8 @@ use sensors::sbet::SbetRecord;
 use sensors::sbp::{MsgBaselineNed, MsgGpsTime, MsgPosLlh, MsgVelNed, SbpNavMessage};
 use sensors::time::{GPS_EPOCH_UNIX_S, SECONDS_PER_WEEK, civil_from_days};
 use serde::{Deserialize, Serialize};
-use vlp16::encode::{Echo, FiringGeometry, Rotor, encode_rotation, position_packet};
-use vlp16::{Calibration, Model, ReturnMode};
+use velodyne::encode::{Echo, FiringGeometry, Rotor, encode_rotation, position_packet};
+use velodyne::{Calibration, Model, ReturnMode};
 
 use crate::clock::{SensorClock, Transport};
 use crate::error::{Error, Result};

@@ -9,7 +9,7 @@ use sensors::pcap::{Capture, PortFilter};
 use sensors::sbp::{SbpFramer, SbpNavMessage, SbpRecords};
 use sensors::{FixPosition, FixQuality, PositionFix};
 use simulate::{Scene, Simulation, TruthPoint};
-use vlp16::{DataPacket, Decoder, DecoderConfig, Model, PointBatch};
+use velodyne::{DataPacket, Decoder, DecoderConfig, Model, PointBatch};
 
 fn fixture(name: &str) -> String {
     let path = format!(

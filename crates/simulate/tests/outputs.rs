@@ -256,7 +256,7 @@ fn host_receive_times_are_late_and_in_order() {
     }
     // One position packet: at the start, 11:59:42 UTC, 3582 s past the hour.
     assert_eq!(logs.lidar.position.len(), 1);
-    let p = vlp16::PositionPacket::from_bytes(&logs.lidar.position[0].bytes).unwrap();
+    let p = velodyne::PositionPacket::from_bytes(&logs.lidar.position[0].bytes).unwrap();
     assert_eq!(p.timestamp_us(), 3_582_000_000);
     let nmea = String::from_utf8_lossy(p.nmea_sentence()).into_owned();
     assert!(nmea.starts_with("$GPRMC,115942.00,A,"), "{nmea}");

@@ -65,7 +65,7 @@ pub enum Error {
     Clean(#[from] clean::Error),
     /// Velodyne packets could not be decoded.
     #[error(transparent)]
-    Velodyne(#[from] vlp16::Error),
+    Velodyne(#[from] velodyne::Error),
     /// A step of the study failed: which step (scenario, cloud), and why.
     #[error("{step}")]
     Step {

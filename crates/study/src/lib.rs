@@ -31,7 +31,7 @@ use georef::trajectory::{OrientationInterp, PositionInterp};
 use nalgebra::Vector3;
 use serde::Serialize;
 use simulate::{Scene, Simulation, TruthIndex, TruthPoint};
-use vlp16::{FiringAzimuth, FiringTime, Model};
+use velodyne::{FiringAzimuth, FiringTime, Model};
 
 use cloud::{StudyCloud, rms};
 
@@ -932,8 +932,8 @@ fn ghost_study(work: &Path) -> Result<(CorrectionRow, GhostStudy)> {
 /// encoded with the exact azimuth of every firing known (the LAS file's 1 mm
 /// would hide the difference, so this is measured on the decoder's output).
 fn rotor_azimuth_errors() -> Result<[f64; 2]> {
-    use vlp16::encode::{Echo, Rotor, encode_rotation};
-    use vlp16::{Calibration, DataPacket, Decoder, DecoderConfig, PointBatch, ReturnMode};
+    use velodyne::encode::{Echo, Rotor, encode_rotation};
+    use velodyne::{Calibration, DataPacket, Decoder, DecoderConfig, PointBatch, ReturnMode};
     let rotor = Rotor {
         azimuth_at_zero_deg: 10.0,
         rpm: 600.0,

@@ -119,7 +119,7 @@ impl Model {
     /// (`VLP-16`, `vlp16`, `Puck LITE`, `puck-hi-res`, `HDL-32E`, `VLP-32C`).
     ///
     /// ```
-    /// use vlp16::Model;
+    /// use velodyne::Model;
     /// assert_eq!(Model::from_name("vlp16").unwrap(), Model::Vlp16);
     /// assert_eq!(Model::from_name("Puck Hi-Res").unwrap(), Model::PuckHiRes);
     /// assert!(Model::from_name("HDL-64E").is_err());
@@ -214,7 +214,7 @@ impl FiringTiming {
     /// Time between two blocks of different azimuth, µs.
     ///
     /// ```
-    /// use vlp16::Model;
+    /// use velodyne::Model;
     /// assert_eq!(Model::Vlp16.timing().block_period_us(), 110.592);
     /// assert_eq!(Model::Hdl32e.timing().block_period_us(), 46.08);
     /// ```

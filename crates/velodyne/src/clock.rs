@@ -17,7 +17,7 @@ pub const US_PER_HOUR: u32 = 3_600_000_000;
 /// the nearest hour absorbs the NMEA latency.
 ///
 /// ```
-/// use vlp16::clock::hour_start_unix;
+/// use velodyne::clock::hour_start_unix;
 /// // $GPRMC at 22:02:43 UTC, counter at 164.475 s past the hour.
 /// let fix = 1_355_263_363.0; // 2012-12-11T22:02:43Z
 /// assert_eq!(hour_start_unix(fix, 164_475_540), 1_355_263_200.0);

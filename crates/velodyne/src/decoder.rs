@@ -153,11 +153,11 @@ struct LaserTerms {
 /// one that follows it, so chunks of a capture decode in parallel.
 ///
 /// ```
-/// use vlp16::{Decoder, DecoderConfig, Model, PointBatch};
-/// use vlp16::encode::{DataPacketBuilder, FiringRecord};
+/// use velodyne::{Decoder, DecoderConfig, Model, PointBatch};
+/// use velodyne::encode::{DataPacketBuilder, FiringRecord};
 ///
 /// // A packet whose every firing sees a wall 10 m away.
-/// let mut builder = DataPacketBuilder::new(Model::Vlp16, vlp16::ReturnMode::Strongest);
+/// let mut builder = DataPacketBuilder::new(Model::Vlp16, velodyne::ReturnMode::Strongest);
 /// for block in 0..12 {
 ///     builder.set_block_azimuth(block, (block as u16) * 40);
 ///     for ch in 0..32 {
@@ -166,7 +166,7 @@ struct LaserTerms {
 /// }
 /// builder.set_timestamp_us(1_000);
 /// let bytes = builder.to_bytes();
-/// let packet = vlp16::DataPacket::from_bytes(&bytes).unwrap();
+/// let packet = velodyne::DataPacket::from_bytes(&bytes).unwrap();
 ///
 /// let decoder = Decoder::new(Model::Vlp16, DecoderConfig::default());
 /// let mut batch = PointBatch::default();

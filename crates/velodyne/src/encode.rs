@@ -90,8 +90,8 @@ impl DataPacketBuilder {
 /// Builds a position packet with a PPS status and an NMEA sentence.
 ///
 /// ```
-/// use vlp16::encode::position_packet;
-/// use vlp16::packet::{PositionPacket, PpsStatus};
+/// use velodyne::encode::position_packet;
+/// use velodyne::packet::{PositionPacket, PpsStatus};
 /// let bytes = position_packet(1_234_567, 2, b"$GPRMC,220243,A,3708.5809,N,12139.7813,W,028.8,158.3,111212,013.8,E,D*03\r\n");
 /// let p = PositionPacket::from_bytes(&bytes).unwrap();
 /// assert_eq!(p.timestamp_us(), 1_234_567);

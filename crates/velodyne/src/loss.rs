@@ -6,8 +6,8 @@
 //! kernel or the receiver).
 //!
 //! ```
-//! use vlp16::Model;
-//! use vlp16::loss::PacketStreamMonitor;
+//! use velodyne::Model;
+//! use velodyne::loss::PacketStreamMonitor;
 //! let mut monitor = PacketStreamMonitor::new(Model::Vlp16);
 //! let period = 1327.104; // VLP-16, single return, µs
 //! for i in [0u32, 1, 2, 5, 6] {

@@ -1,13 +1,13 @@
 //! Inputs the `vlp16_packet` fuzz target found to panic, kept as tests.
 //!
-//! Each test is named after the bug. Until the bug is fixed in `vlp16` its
+//! Each test is named after the bug. Until the bug is fixed in `velodyne` its
 //! test fails; the fuzz target skips the known case (see its comment) so a
 //! run can still find other bugs.
 
-use vlp16::detect::detect_model;
-use vlp16::encode::DataPacketBuilder;
-use vlp16::packet::{BLOCK_FLAG, BLOCKS_PER_PACKET, DATA_PACKET_SIZE};
-use vlp16::{DataPacket, Model, ReturnMode};
+use velodyne::detect::detect_model;
+use velodyne::encode::DataPacketBuilder;
+use velodyne::packet::{BLOCK_FLAG, BLOCKS_PER_PACKET, DATA_PACKET_SIZE};
+use velodyne::{DataPacket, Model, ReturnMode};
 
 /// The crash input as found (237 bytes, hex), which the target cuts into one
 /// packet padded with zeros and with its block flags forced: block azimuths

@@ -2,19 +2,19 @@
 //! azimuth interpolation and sensor-frame points.
 //!
 //! ```
-//! use vlp16::{Decoder, DecoderConfig, Model, PointBatch, ReturnMode};
-//! use vlp16::encode::{encode_rotation, Echo, Rotor};
+//! use velodyne::{Decoder, DecoderConfig, Model, PointBatch, ReturnMode};
+//! use velodyne::encode::{encode_rotation, Echo, Rotor};
 //!
 //! // Encode two packets of a VLP-16 inside a 20 m cylinder, then decode them.
-//! let cal = vlp16::Calibration::builtin(Model::Vlp16);
+//! let cal = velodyne::Calibration::builtin(Model::Vlp16);
 //! let rotor = Rotor { azimuth_at_zero_deg: 0.0, rpm: 600.0 };
 //! let packets = encode_rotation(Model::Vlp16, &cal, ReturnMode::Strongest, rotor, 0.0, 2, |_| {
 //!     [Some(Echo { range_m: 20.0, reflectivity: 100 }), None]
 //! });
 //! let decoder = Decoder::new(Model::Vlp16, DecoderConfig::default());
 //! let mut batch = PointBatch::default();
-//! let first = vlp16::DataPacket::from_bytes(&packets[0]).unwrap();
-//! let second = vlp16::DataPacket::from_bytes(&packets[1]).unwrap();
+//! let first = velodyne::DataPacket::from_bytes(&packets[0]).unwrap();
+//! let second = velodyne::DataPacket::from_bytes(&packets[1]).unwrap();
 //! decoder.decode_packet(first, Some(second), 0.0, &mut batch).unwrap();
 //! assert_eq!(batch.len(), 384);
 //! ```

@@ -1,8 +1,8 @@
 //! Decoding accuracy against exact truth: packets encoded from known firings
 //! (exact times, exact rotor azimuths), decoded, compared point by point.
 
-use vlp16::encode::{Echo, FiringGeometry, Rotor, encode_rotation};
-use vlp16::{
+use velodyne::encode::{Echo, FiringGeometry, Rotor, encode_rotation};
+use velodyne::{
     Calibration, DataPacket, Decoder, DecoderConfig, FiringAzimuth, FiringTime, Model, PointBatch,
     ReturnMode,
 };

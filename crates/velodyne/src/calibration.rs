@@ -186,7 +186,7 @@ impl Calibration {
     /// The built-in calibration of a model.
     ///
     /// ```
-    /// use vlp16::{Calibration, Model};
+    /// use velodyne::{Calibration, Model};
     /// let c = Calibration::builtin(Model::Vlp16);
     /// assert_eq!(c.lasers.len(), 16);
     /// assert_eq!(c.rings[0], 0); // laser 0 points lowest (−15°)
@@ -231,7 +231,7 @@ impl Calibration {
     /// style laser entries; angles in radians, lengths in metres).
     ///
     /// ```
-    /// use vlp16::Calibration;
+    /// use velodyne::Calibration;
     /// let yaml = "lasers:\n- {laser_id: 1, rot_correction: 0.0, vert_correction: 0.5}\n\
     ///             - {laser_id: 0, rot_correction: 0.0, vert_correction: -0.5}\n\
     ///             num_lasers: 2\ndistance_resolution: 0.002\n";

@@ -68,9 +68,9 @@ pub struct ModelEvidence {
 /// suffice), or `None` for an empty slice or unknown bytes with no timing.
 ///
 /// ```
-/// use vlp16::detect::detect_model;
-/// use vlp16::encode::{encode_rotation, Echo, Rotor};
-/// use vlp16::{Calibration, DataPacket, Model, ReturnMode};
+/// use velodyne::detect::detect_model;
+/// use velodyne::encode::{encode_rotation, Echo, Rotor};
+/// use velodyne::{Calibration, DataPacket, Model, ReturnMode};
 /// // Packets of a VLP-16 whose firmware writes the HDL-32E's product byte.
 /// let cal = Calibration::builtin(Model::Vlp16);
 /// let rotor = Rotor { azimuth_at_zero_deg: 0.0, rpm: 600.0 };

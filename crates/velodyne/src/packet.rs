@@ -78,7 +78,7 @@ impl DataPacket {
     /// of every block.
     ///
     /// ```
-    /// use vlp16::packet::{DataPacket, DATA_PACKET_SIZE};
+    /// use velodyne::packet::{DataPacket, DATA_PACKET_SIZE};
     /// let mut bytes = vec![0u8; DATA_PACKET_SIZE];
     /// for b in 0..12 {
     ///     bytes[b * 100] = 0xFF;
