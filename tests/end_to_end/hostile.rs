@@ -422,3 +422,65 @@ fn record_that_fails_to_start_leaves_its_part_file() {
     assert_eq!(out.status.code(), Some(1), "{}", stderr(&out));
     assert_eq!(names(d), BTreeSet::from(["rig.toml".to_owned()]));
 }
+
+/// Issue 16, item 13: `replay` of a cut session said `replayed 0 messages`
+/// (or replayed what it could) with exit 0 and no word of the damage. It
+/// now says it as `convert` does: a warning naming the file, the bytes
+/// unreadable and where it was cut, with what came before sent; a session
+/// cut before its first message is an error.
+#[test]
+fn replay_of_a_cut_session_says_nothing_of_the_damage() {
+    let dir = temp_dir();
+    let d = dir.path();
+    // 3 s: a few 1 MiB chunks, so that a cut leaves whole chunks before it.
+    let (_, session) = drive(d, "3");
+    let bytes = std::fs::read(&session).unwrap();
+    let sink_data = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let sink_position = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let data_addr = sink_data.local_addr().unwrap().to_string();
+    let position_addr = sink_position.local_addr().unwrap().to_string();
+    let replay = |path: &Path| {
+        run(&[
+            "replay",
+            "--json",
+            "--speed",
+            "max",
+            s(path),
+            "--lidar-udp",
+            &data_addr,
+            "--position-udp",
+            &position_addr,
+        ])
+    };
+
+    // Whole: no warning, no container error.
+    let out = replay(&session);
+    let whole = json_stdout(&out);
+    assert!(whole["container_error"].is_null(), "{whole}");
+    assert!(!stderr(&out).contains("warning"), "{}", stderr(&out));
+    let all = whole["messages_sent"].as_u64().unwrap();
+
+    // Cut in the middle: what came before is sent, and the damage is said.
+    let cut = d.join("cut.mcap");
+    let at = bytes.len() * 6 / 10;
+    std::fs::write(&cut, &bytes[..at]).unwrap();
+    let out = replay(&cut);
+    let report = json_stdout(&out);
+    let err = stderr(&out);
+    let sent = report["messages_sent"].as_u64().unwrap();
+    assert!(sent > 0 && sent < all, "{sent} of {all}");
+    let damage = report["container_error"]
+        .as_str()
+        .expect("the damage in the JSON");
+    assert!(damage.contains("damaged"), "{damage}");
+    assert!(err.contains("warning") && err.contains(s(&cut)), "{err}");
+    assert!(err.contains(damage), "{err}");
+
+    // Cut before the first message: nothing replayed is an error.
+    let early = d.join("early.mcap");
+    std::fs::write(&early, &bytes[..40]).unwrap();
+    let out = replay(&early);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains(s(&early)), "{err}");
+}

@@ -181,6 +181,18 @@ pub fn run(args: ReplayArgs) -> Result<()> {
     let total: u64 = sent.values().map(|s| s.messages).sum();
     let errors: u64 = sent.values().map(|s| s.errors).sum();
     let recovery = reader.report();
+    // A damaged session is said, as convert says it: what came before the
+    // damage was sent; nothing at all is an error.
+    let damage = recovery.damage();
+    if let Some(damage) = &damage {
+        if total == 0 {
+            bail!("{}: {damage}; nothing replayed", args.session.display());
+        }
+        eprintln!(
+            "warning: {}: {damage}; replayed what came before",
+            args.session.display()
+        );
+    }
     let summary = json!({
         "session": args.session.display().to_string(),
         "speed": speed.map_or(json!("max"), |s| json!(s)),
@@ -194,6 +206,7 @@ pub fn run(args: ReplayArgs) -> Result<()> {
         "not_sent": skipped,
         "session_complete": recovery.complete,
         "session_unreadable_bytes": recovery.unreadable_bytes,
+        "container_error": damage,
     });
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);

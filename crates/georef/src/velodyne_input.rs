@@ -294,19 +294,7 @@ fn walk_mcap(
     }
     let report = reader.report();
     counts.bad_frames += report.bad_chunks + report.orphan_messages;
-    let container_error = (!report.is_clean()).then(|| {
-        let mut text = format!(
-            "MCAP file damaged: {} bytes unreadable",
-            report.unreadable_bytes
-        );
-        if let Some(at) = report.truncated_at {
-            text.push_str(&format!(", cut at byte {at}"));
-        }
-        if let Some(first) = report.problems.first() {
-            text.push_str(&format!(" ({first})"));
-        }
-        text
-    });
+    let container_error = report.damage();
     Ok(InputWalk {
         container: Container::Mcap,
         counts,

@@ -348,6 +348,26 @@ impl RecoveryReport {
             && self.problem_count == 0
             && self.orphan_messages == 0
     }
+
+    /// What was wrong with the file, in one line (the unreadable bytes,
+    /// where it was cut, its first problem with its byte offset); `None`
+    /// when it read cleanly. Every command that reads a session says this.
+    pub fn damage(&self) -> Option<String> {
+        if self.is_clean() {
+            return None;
+        }
+        let mut text = format!(
+            "MCAP file damaged: {} bytes unreadable",
+            self.unreadable_bytes
+        );
+        if let Some(at) = self.truncated_at {
+            text.push_str(&format!(", cut at byte {at}"));
+        }
+        if let Some(first) = self.problems.first() {
+            text.push_str(&format!(" ({first})"));
+        }
+        Some(text)
+    }
 }
 
 // ---------------------------------------------------------------- byte parsing
