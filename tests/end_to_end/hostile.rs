@@ -484,3 +484,86 @@ fn replay_of_a_cut_session_says_nothing_of_the_damage() {
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains(s(&early)), "{err}");
 }
+
+/// A port nobody holds now, on 127.0.0.1.
+fn free_udp_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// Issue 16, item 14: `record` accepted `--position-udp` or `--imu-udp`
+/// on the LiDAR data port (the sources split the datagrams), and a second
+/// recorder on a port already recording bound it too (SO_REUSEADDR) and
+/// took its datagrams. Clashes inside one recorder are a usage error
+/// naming both sources; a second recorder fails to bind, exit 1.
+#[test]
+fn record_accepts_clashing_sockets() {
+    let dir = temp_dir();
+    let d = dir.path();
+    let rig = d.join("rig.toml");
+    std::fs::write(&rig, "[lidar]\nmodel = \"VLP-16\"\n").unwrap();
+    let data = free_udp_port();
+    let data_addr = format!("127.0.0.1:{data}");
+    let other = free_udp_port().to_string();
+    for clash in [
+        vec!["--position-udp", data_addr.as_str()],
+        vec![
+            "--position-udp",
+            other.as_str(),
+            "--imu-udp",
+            data_addr.as_str(),
+        ],
+    ] {
+        let session = d.join("clash.mcap");
+        let mut args = vec!["record", "--rig", s(&rig), "-o", s(&session)];
+        args.extend(["--lidar-udp", data_addr.as_str(), "--duration", "1"]);
+        args.extend(clash.iter().copied());
+        let out = run(&args);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{clash:?}: {err}");
+        assert!(
+            err.contains("share a port") && err.contains(&data_addr),
+            "{err}"
+        );
+        assert!(!session.exists() && !d.join("clash.mcap.part").exists());
+    }
+
+    // A second recorder on the ports the first records on.
+    let first_session = d.join("first.mcap");
+    let mut first = binary()
+        .args(["record", "--rig", s(&rig), "-o", s(&first_session)])
+        .args(["--lidar-udp", &data_addr, "--position-udp", &other])
+        .args(["--duration", "20", "--json"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Until the first has bound its sockets (its session part file appears).
+    let started = Instant::now();
+    while !d.join("first.mcap.part").exists() && started.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(300));
+    let second = run(&[
+        "record",
+        "--rig",
+        s(&rig),
+        "-o",
+        s(&d.join("second.mcap")),
+        "--lidar-udp",
+        &data_addr,
+        "--position-udp",
+        &other,
+        "--duration",
+        "1",
+    ]);
+    let err = stderr(&second);
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert_eq!(second.status.code(), Some(1), "{err}");
+    assert!(err.contains(&data_addr) || err.contains(&other), "{err}");
+    assert!(!d.join("second.mcap").exists() && !d.join("second.mcap.part").exists());
+}

@@ -7,6 +7,7 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal, Write};
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -344,7 +345,32 @@ fn sources(args: &RecordArgs, rig: &Rig) -> Result<Vec<LiveSource>> {
             framing: Framing::External(IbeoStreamFramer::framing()),
         });
     }
+    refuse_port_clashes(&out)?;
     Ok(out)
+}
+
+/// Two of this recorder's UDP sources on one port (the same address, or
+/// one of them on every address) would split or steal each other's
+/// datagrams: a usage error naming both.
+fn refuse_port_clashes(sources: &[LiveSource]) -> Result<()> {
+    let binds: Vec<(&str, SocketAddr)> = sources
+        .iter()
+        .filter_map(|s| match s.endpoint {
+            Endpoint::Udp { bind, .. } => Some((s.name.as_str(), bind)),
+            _ => None,
+        })
+        .collect();
+    for (i, (a_name, a)) in binds.iter().enumerate() {
+        for (b_name, b) in &binds[i + 1..] {
+            let same_ip = a.ip() == b.ip() || a.ip().is_unspecified() || b.ip().is_unspecified();
+            if a.port() != 0 && a.port() == b.port() && same_ip {
+                return Err(crate::files::usage(format!(
+                    "the {a_name} source (UDP {a}) and the {b_name} source (UDP {b}) share a port: give each its own"
+                )));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The Velodyne data and position sockets.

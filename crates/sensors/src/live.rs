@@ -348,7 +348,9 @@ pub fn spawn(
 fn udp_socket(bind: SocketAddr, receive_buffer_bytes: usize) -> std::io::Result<UdpSocket> {
     use socket2::{Domain, Protocol, Socket, Type};
     let socket = Socket::new(Domain::for_address(bind), Type::DGRAM, Some(Protocol::UDP))?;
-    socket.set_reuse_address(true)?;
+    // No SO_REUSEADDR/SO_REUSEPORT: a second socket on the same port (another
+    // recorder) must fail to bind, not share the datagrams and leave this
+    // one with nothing. UDP has no TIME_WAIT, so a restart rebinds at once.
     if receive_buffer_bytes > 0 {
         // The kernel caps this at net.core.rmem_max; what it grants is enough to try.
         let _ = socket.set_recv_buffer_size(receive_buffer_bytes);
