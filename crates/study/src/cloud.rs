@@ -26,6 +26,35 @@ pub struct StudyCloud {
 impl StudyCloud {
     /// Reads a LAS/LAZ file written by `convert` (extra bytes `ring`, `range`).
     pub fn read(path: &Path) -> Result<StudyCloud> {
+        StudyCloud::read_with(path, |p| {
+            let t = p.gps_time.ok_or("has no GPS time")?;
+            let e = &p.extra_bytes;
+            if e.len() < 6 {
+                return Err("lacks the ring and range extra bytes");
+            }
+            Ok((
+                t,
+                u16::from_le_bytes([e[0], e[1]]),
+                u32::from_le_bytes([e[2], e[3], e[4], e[5]]),
+            ))
+        })
+    }
+
+    /// Reads a LUX cloud as the study reads clouds: `ring` holds the layer
+    /// (extra byte 3), the range is not stored (0).
+    pub fn read_lux(path: &Path) -> Result<StudyCloud> {
+        StudyCloud::read_with(path, |p| match (p.gps_time, p.extra_bytes.get(3)) {
+            (Some(t), Some(&layer)) => Ok((t, u16::from(layer), 0)),
+            _ => Err("lacks a GPS time or a layer"),
+        })
+    }
+
+    /// Reads every point of `path`; `fields` gives its adjusted GPS time,
+    /// ring and range bits, or what it lacks.
+    fn read_with(
+        path: &Path,
+        fields: impl Fn(&las::Point) -> std::result::Result<(f64, u16, u32), &'static str>,
+    ) -> Result<StudyCloud> {
         let mut reader = las::Reader::from_path(path).map_err(|source| Error::Las {
             path: path.to_owned(),
             source,
@@ -41,24 +70,15 @@ impl StudyCloud {
                 index: i,
                 source,
             })?;
-            let lacks = |lacks| Error::PointLacks {
+            let (t, ring, range_bits) = fields(&p).map_err(|lacks| Error::PointLacks {
                 path: path.to_owned(),
                 index: i,
                 lacks,
-            };
-            let Some(t) = p.gps_time else {
-                return Err(lacks("has no GPS time"));
-            };
-            let e = &p.extra_bytes;
-            if e.len() < 6 {
-                return Err(lacks("lacks the ring and range extra bytes"));
-            }
+            })?;
             cloud.xyz.push(Vector3::new(p.x, p.y, p.z));
             cloud.time_gps_s.push(t + 1.0e9);
-            cloud.ring.push(u16::from_le_bytes([e[0], e[1]]));
-            cloud
-                .range_bits
-                .push(u32::from_le_bytes([e[2], e[3], e[4], e[5]]));
+            cloud.ring.push(ring);
+            cloud.range_bits.push(range_bits);
             cloud.intensity.push(p.intensity);
         }
         Ok(cloud)

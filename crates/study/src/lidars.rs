@@ -149,39 +149,6 @@ fn cell_of(p: &Vector3<f64>) -> (i64, i64, i64) {
     (c(p.x), c(p.y), c(p.z))
 }
 
-/// A LUX cloud as the study reads clouds: `ring` holds the layer.
-fn read_lux_cloud(path: &Path) -> Result<StudyCloud> {
-    let mut reader = las::Reader::from_path(path).map_err(|source| Error::Las {
-        path: path.to_owned(),
-        source,
-    })?;
-    let data = reader.read_all().map_err(|source| Error::Las {
-        path: path.to_owned(),
-        source,
-    })?;
-    let mut cloud = StudyCloud::default();
-    for (i, p) in data.points().enumerate() {
-        let p = p.map_err(|source| Error::LasPoint {
-            path: path.to_owned(),
-            index: i,
-            source,
-        })?;
-        let (Some(t), Some(&layer)) = (p.gps_time, p.extra_bytes.get(3)) else {
-            return Err(Error::PointLacks {
-                path: path.to_owned(),
-                index: i,
-                lacks: "lacks a GPS time or a layer",
-            });
-        };
-        cloud.xyz.push(Vector3::new(p.x, p.y, p.z));
-        cloud.time_gps_s.push(t + 1.0e9);
-        cloud.ring.push(u16::from(layer));
-        cloud.range_bits.push(0);
-        cloud.intensity.push(p.intensity);
-    }
-    Ok(cloud)
-}
-
 /// Coverage and accuracy of one sensor.
 #[allow(clippy::too_many_arguments)]
 fn sensor_results(
@@ -292,7 +259,7 @@ pub fn run(options: &StudyOptions) -> Result<ComparisonResults> {
     let lux_truth_points =
         TruthPoint::read_all(&read_file(&session.dir.join("truth_points_lux.bin"))?);
     let lux_index = TruthIndex::new(lux_truth_points.clone(), &[0, 1, 2, 3]);
-    let lux_cloud = read_lux_cloud(&lux_las)?;
+    let lux_cloud = StudyCloud::read_lux(&lux_las)?;
     let lux_matched = lux_cloud.match_truth(&lux_index, 1e-6);
     let lux_firings = session.summary.lux_firings;
     if lux_summary.ibeo().is_none_or(|i| i.scans == 0) {
